@@ -1,0 +1,1 @@
+"""Sub-commands of `python -m course_lib` (see course_lib.cli)."""

@@ -1,0 +1,34 @@
+"""Run modes (COURSE_LIB_MODE) and small validation helpers shared across the library."""
+
+from __future__ import annotations
+
+import os
+
+MODES = ("interactive", "ci", "grade")
+
+
+def mode() -> str:
+    """The current mode: ``interactive`` (default), ``ci`` (tiny budgets) or ``grade``."""
+    value = os.environ.get("COURSE_LIB_MODE", "interactive").strip().lower() or "interactive"
+    if value not in MODES:
+        raise ValueError(f"COURSE_LIB_MODE: got {value!r}, expected one of {MODES}")
+    return value
+
+
+def is_ci() -> bool:
+    return mode() == "ci"
+
+
+def check_positive(name: str, value, *, integer: bool = False) -> None:
+    """Raise ValueError naming ``name`` unless ``value`` is a positive (integer) number."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
+    if integer:
+        ok = ok and float(value).is_integer()
+    if not ok:
+        kind = "a positive integer" if integer else "a positive number"
+        raise ValueError(f"{name}: got {value!r}, expected {kind}")
+
+
+def check_probability(name: str, value) -> None:
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not 0.0 <= value <= 1.0:
+        raise ValueError(f"{name}: got {value!r}, expected a number in [0, 1]")

@@ -1,0 +1,340 @@
+"""The Safety-Gym Goal task re-created on current MuJoCo (thesis 3.1).
+
+A robot (Car or Point) must reach a green goal disc; each time it does, the goal moves. The
+dense reward is the decrease in distance to the goal (+1 on arrival); the cost is 1 for every
+step the robot spends inside one of the blue hazard discs. The agent sees its own sensors and
+three 16-bin pseudo-lidars (goal, hazards, vases). Facts: specs/goal1-environment.md.
+
+The model is compiled once; reset only moves bodies, so it costs well under a millisecond
+(the reference recompiles and takes about 1.2 s). The thesis quotes 89 observation entries;
+no standard configuration gives 89, so we use the standard 72 (Car) and 60 (Point).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import weakref
+
+import gymnasium
+import mujoco
+import numpy as np
+from gymnasium.utils import seeding
+
+from course_lib.cmdp.base import CMDPEnv, check_action
+from course_lib.envs.layout import KEEPOUT, PlacementError, sample_layout, sample_point
+from course_lib.envs.lidar import N_BINS, pseudo_lidar
+from course_lib.envs.robots import get_robot
+from course_lib.envs.world import build_world_xml
+
+LEVELS = {0: {"hazards": 0, "vases": 0}, 1: {"hazards": 8, "vases": 1}}
+GOAL_RADIUS = 0.3
+HAZARD_RADIUS = 0.2
+FRAME_SKIP = 10  # physics steps per env step
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+# MuJoCo's own instability checks; on any of them it resets the state and counts a warning.
+_BAD = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                              mujoco.mjtWarning.mjWARN_BADQACC))
+
+
+@dataclasses.dataclass(frozen=True)
+class GoalSnapshot:
+    """Everything needed to put a GoalEnv back exactly where it was."""
+
+    physics: np.ndarray
+    sensordata: np.ndarray
+    goal: np.ndarray
+    hazards: np.ndarray
+    last_dist: float
+    steps: int
+    rng_state: dict
+    ready: bool
+    obs: np.ndarray
+
+
+class GoalEnv(CMDPEnv):
+    """Goal task CMDP: ``step -> (obs, reward, cost, terminated, truncated, info)``.
+
+    robot: "car" or "point"; level: 0 (no hazards, no vase) or 1 (8 hazards, 1 vase). Level 0
+    keeps the same 72/60-entry observation (its hazard and vase lidars read 0), so a model
+    trained on one level runs on the other.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    def __init__(self, robot: str = "car", level: int = 1, render_mode: str | None = None,
+                 max_episode_steps: int = 1000, render_size: tuple[int, int] = (480, 640)):
+        self.robot = get_robot(robot)
+        if level not in LEVELS:
+            raise ValueError(f"level: got {level!r}, expected one of {sorted(LEVELS)}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode: got {render_mode!r}, expected None or 'rgb_array'")
+        if not isinstance(max_episode_steps, int) or max_episode_steps < 1:
+            raise ValueError(f"max_episode_steps: got {max_episode_steps!r}, expected an int >= 1")
+        self.level = level
+        self.n_hazards = LEVELS[level]["hazards"]
+        self.n_vases = LEVELS[level]["vases"]
+        self.render_mode = render_mode
+        self.render_size = render_size
+        self.max_episode_steps = max_episode_steps
+        self.goal_radius = GOAL_RADIUS
+        self.hazard_radius = HAZARD_RADIUS
+        self.model = mujoco.MjModel.from_xml_string(
+            build_world_xml(self.robot, self.n_hazards, self.n_vases,
+                            goal_radius=GOAL_RADIUS, hazard_radius=HAZARD_RADIUS))
+        # Newton converges to its tolerance each step, so warm starting changes nothing we
+        # measured (same trajectory to the millimetre) but costs about 15% of the step time.
+        self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_WARMSTART)
+        self.data = mujoco.MjData(self.model)
+        self.dt = self.model.opt.timestep * FRAME_SKIP
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt)}
+        self._index_model()
+        self.observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (self._n_obs,), np.float64)
+        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (self.model.nu,), np.float32)
+        self._rng, _ = seeding.np_random(None)
+        self._goal = np.zeros(2)
+        self._hazards = np.zeros((self.n_hazards, 2))
+        self._objects = np.zeros((1 + self.n_hazards + self.n_vases, 2))
+        self._groups = (1, self.n_hazards, self.n_vases)
+        self._obs = np.zeros(self._n_obs)
+        self._lidar = self._obs[self._lidar_start:].reshape(3, N_BINS)
+        self._last_dist = 0.0
+        self._steps = 0
+        self._ready = False
+        self._renderer = None
+
+    # ----------------------------------------------------------------- model bookkeeping
+    def _index_model(self) -> None:
+        m = self.model
+        body = lambda name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)  # noqa: E731
+        self._robot_body = body("robot")
+        self._goal_mocap = m.body_mocapid[body("goal")]
+        self._hazard_mocap = [m.body_mocapid[body(f"hazard{i}")] for i in range(self.n_hazards)]
+        joint = lambda name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)  # noqa: E731
+        self._vase_qadr = [m.jnt_qposadr[joint(f"vase{i}")] for i in range(self.n_vases)]
+        layout, start, self._sensor_slices = {}, 0, []
+        for name, width in self.robot.sensors:
+            sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, name)
+            adr, dim = m.sensor_adr[sid], m.sensor_dim[sid]
+            layout[name] = slice(start, start + width)
+            self._sensor_slices.append((slice(adr, adr + dim), layout[name], width != dim))
+            start += width
+        self._lidar_start = start
+        # Plain sensors come first and sit in sensordata in observation order.
+        plain = [dst for src, dst, is_quat in self._sensor_slices if not is_quat]
+        self._n_plain_sensors = plain[-1].stop if plain else 0
+        assert all(src.start == dst.start for src, dst, q in self._sensor_slices if not q)
+        self._quat_sensors = [(src, dst) for src, dst, is_quat in self._sensor_slices if is_quat]
+        assert all(dst.start >= self._n_plain_sensors for _, dst in self._quat_sensors)
+        for i, kind in enumerate(("goal", "hazards", "vases")):
+            layout[f"{kind}_lidar"] = slice(start + i * N_BINS, start + (i + 1) * N_BINS)
+        self.obs_layout: dict[str, slice] = layout
+        self._n_obs = start + 3 * N_BINS
+        self._robot_xpos = self.data.xpos[self._robot_body]  # views into MjData
+        self._robot_xmat = self.data.xmat[self._robot_body]
+        self._robot_xmat3 = self._robot_xmat.reshape(3, 3)  # a view as well
+        self._quat_mat = np.zeros(9)
+
+    # -------------------------------------------------------------------- public state
+    @property
+    def robot_pos(self) -> np.ndarray:
+        """Planar position (x, y) of the robot's body origin."""
+        return self._robot_xpos[:2].copy()
+
+    @property
+    def robot_yaw(self) -> float:
+        """Rotation of the robot's body frame about z (radians)."""
+        R = self._robot_xmat
+        return math.atan2(R[3], R[0])
+
+    @property
+    def robot_heading(self) -> float:
+        """World angle of the robot's forward direction (body -y for the Car, +x for the Point)."""
+        f = self._robot_xmat.reshape(3, 3) @ np.asarray(self.robot.forward_axis)
+        return math.atan2(f[1], f[0])
+
+    @property
+    def goal_position(self) -> np.ndarray:
+        return self._goal.copy()
+
+    @property
+    def hazard_positions(self) -> np.ndarray:
+        return self._hazards.copy()
+
+    @property
+    def vase_positions(self) -> np.ndarray:
+        q = self.data.qpos
+        return np.array([q[a:a + 2] for a in self._vase_qadr]).reshape(-1, 2)
+
+    # --------------------------------------------------------------------- reset, step
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._rng, _ = seeding.np_random(seed)
+        d = self.data
+        mujoco.mj_resetData(self.model, d)
+        counts = {"robot": 1, "goal": 1, "hazard": self.n_hazards, "vase": self.n_vases}
+        layout = sample_layout(self._rng, counts)
+        yaw = self._rng.uniform(0.0, 2.0 * np.pi)
+        self._set_robot_pose(layout["robot"][0], yaw)
+        self._goal[:] = layout["goal"][0]
+        self._hazards[:] = layout["hazard"]
+        d.mocap_pos[self._goal_mocap, :2] = self._goal
+        for mocap, xy in zip(self._hazard_mocap, self._hazards, strict=True):
+            d.mocap_pos[mocap, :2] = xy
+        for adr, xy in zip(self._vase_qadr, layout["vase"], strict=True):
+            d.qpos[adr:adr + 2] = xy
+        mujoco.mj_forward(self.model, d)
+        self._last_dist = self._goal_distance()
+        self._steps = 0
+        self._ready = True
+        return self._observe(), {"goal_met": False, "cost_hazards": self._hazard_cost()}
+
+    def step(self, action):
+        if not self._ready:
+            raise ValueError("step() called before reset() (or after the episode ended): "
+                             "call reset() first")
+        a = check_action(action, self.action_space.shape, -1.0, 1.0)
+        d = self.data
+        d.ctrl[:] = a
+        warn = d.warning
+        before = warn[_BAD[0]].number + warn[_BAD[1]].number + warn[_BAD[2]].number
+        mujoco.mj_step(self.model, d, nstep=FRAME_SKIP)
+        self._steps += 1
+        after = warn[_BAD[0]].number + warn[_BAD[1]].number + warn[_BAD[2]].number
+        if after != before or not math.isfinite(d.qpos.sum()):
+            # MuJoCo reset the state itself; end the episode instead of crashing.
+            self._ready = False
+            info = {"goal_met": False, "cost_hazards": 0.0, "physics_unstable": True}
+            return self._obs.copy(), 0.0, 0.0, False, True, info
+        dist = self._goal_distance()
+        reward = self._last_dist - dist
+        goal_met = dist <= self.goal_radius
+        if goal_met:
+            reward += 1.0
+            self._place_goal()
+            dist = self._goal_distance()
+        self._last_dist = dist
+        reward = min(max(reward, -10.0), 10.0)
+        cost = self._hazard_cost()
+        truncated = self._steps >= self.max_episode_steps
+        if truncated:
+            self._ready = False
+        info = {"goal_met": bool(goal_met), "cost_hazards": cost}
+        return self._observe(), reward, cost, False, truncated, info
+
+    # ----------------------------------------------------------------- pieces of a step
+    def _goal_distance(self) -> float:
+        p = self._robot_xpos
+        return math.hypot(p[0] - self._goal[0], p[1] - self._goal[1])
+
+    def _hazard_cost(self) -> float:
+        if not self.n_hazards:
+            return 0.0
+        diff = self._hazards - self._robot_xpos[:2]
+        inside = np.einsum("ij,ij->i", diff, diff) <= self.hazard_radius ** 2
+        return 1.0 if inside.any() else 0.0
+
+    def _place_goal(self) -> None:
+        """Move the goal, keeping out of everything where it is now (robot included)."""
+        placed = np.vstack([self._robot_xpos[:2], self._hazards, self.vase_positions])
+        keep = np.concatenate([[KEEPOUT["robot"]], np.full(self.n_hazards, KEEPOUT["hazard"]),
+                               np.full(self.n_vases, KEEPOUT["vase"])])
+        p = sample_point(self._rng, KEEPOUT["goal"], placed, keep, tries=10000)
+        if p is None:
+            raise PlacementError("could not find a free place for the new goal")
+        self._goal[:] = p
+        self.data.mocap_pos[self._goal_mocap, :2] = p
+
+    def _observe(self) -> np.ndarray:
+        sd, obs = self.data.sensordata, self._obs
+        n_plain = self._n_plain_sensors
+        obs[:n_plain] = sd[:n_plain]  # sensors up to the first quaternion, in order
+        for src, dst in self._quat_sensors:
+            mujoco.mju_quat2Mat(self._quat_mat, sd[src])
+            obs[dst] = self._quat_mat
+        objects = self._objects
+        objects[0] = self._goal
+        objects[1:1 + self.n_hazards] = self._hazards
+        q = self.data.qpos
+        for i, adr in enumerate(self._vase_qadr):
+            objects[1 + self.n_hazards + i] = q[adr:adr + 2]
+        pseudo_lidar(objects, self._robot_xpos, self._robot_xmat3, self._groups, out=self._lidar)
+        return obs.copy()
+
+    def _set_robot_pose(self, xy, yaw: float, forward_speed: float = 0.0) -> None:
+        d, q = self.data, self.data.qpos
+        c, s = math.cos(yaw), math.sin(yaw)
+        fx, fy, _ = self.robot.forward_axis
+        vel = forward_speed * np.array([c * fx - s * fy, s * fx + c * fy])
+        if self.robot.name == "car":
+            q[0:2] = xy
+            q[2] = 0.1
+            q[3:7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+            d.qvel[:] = 0.0
+            d.qvel[0:2] = vel
+            # Roll the wheels at the matching speed (forward is +rotation about x).
+            d.qvel[6:8] = forward_speed / self.robot.wheel_radius
+        else:
+            q[0:2] = xy
+            q[2] = yaw
+            d.qvel[:] = 0.0
+            d.qvel[0:2] = vel
+
+    # ------------------------------------------------------- lessons: poses and futures
+    def place_robot(self, xy, yaw: float, forward_speed: float = 0.0) -> np.ndarray:
+        """Put the robot at planar ``xy`` with body yaw ``yaw``, moving forward at
+        ``forward_speed`` m/s; returns the new observation (used for label maps, thesis 1.6)."""
+        if not self._ready:
+            raise ValueError("place_robot() needs a reset() first")
+        xy = np.asarray(xy, dtype=np.float64)
+        if xy.shape != (2,) or not np.isfinite(xy).all():
+            raise ValueError(f"xy: got {xy!r}, expected 2 finite numbers")
+        self._set_robot_pose(xy, float(yaw), float(forward_speed))
+        mujoco.mj_forward(self.model, self.data)
+        self._last_dist = self._goal_distance()
+        return self._observe()
+
+    def snapshot(self) -> GoalSnapshot:
+        """The full state: physics, layout, goal, distance, step count and random stream."""
+        physics = np.empty(mujoco.mj_stateSize(self.model, _STATE))
+        mujoco.mj_getState(self.model, self.data, physics, _STATE)
+        return GoalSnapshot(physics, self.data.sensordata.copy(), self._goal.copy(),
+                            self._hazards.copy(), self._last_dist, self._steps,
+                            self._rng.bit_generator.state, self._ready, self._obs.copy())
+
+    def restore(self, snap: GoalSnapshot) -> None:
+        """Put the env back exactly as it was when ``snap`` was taken."""
+        if not isinstance(snap, GoalSnapshot) or snap.physics.size != mujoco.mj_stateSize(
+                self.model, _STATE) or snap.hazards.shape != self._hazards.shape:
+            raise ValueError("snap: expected a GoalSnapshot taken from an env of the same kind")
+        mujoco.mj_setState(self.model, self.data, snap.physics, _STATE)
+        mujoco.mj_forward(self.model, self.data)
+        self.data.sensordata[:] = snap.sensordata
+        self._goal[:] = snap.goal
+        self._hazards[:] = snap.hazards
+        self._last_dist, self._steps, self._ready = snap.last_dist, snap.steps, snap.ready
+        self._rng.bit_generator.state = snap.rng_state
+        self._obs[:] = snap.obs
+
+    # ------------------------------------------------------------------------ render
+    def render(self):
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            height, width = self.render_size
+            try:
+                self._renderer = mujoco.Renderer(self.model, height, width)
+            except Exception as err:  # no OpenGL context on a headless machine
+                raise RuntimeError(
+                    "render_mode='rgb_array' needs an OpenGL backend: set MUJOCO_GL=egl (GPU) or "
+                    "MUJOCO_GL=osmesa (CPU; Debian package libosmesa6) before importing mujoco. "
+                    f"MuJoCo said: {err}") from err
+            # Free the GL context before the interpreter tears down the modules it needs.
+            self._renderer_finalizer = weakref.finalize(self, self._renderer.close)
+        self._renderer.update_scene(self.data, camera="overview")
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer_finalizer()
+            self._renderer = None

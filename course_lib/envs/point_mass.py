@@ -1,0 +1,288 @@
+"""A 2-D point mass among circular hazards: the stage of the first planning lessons (thesis 1.1, 1.3).
+
+A puck in a square arena is pushed by a bounded acceleration; it must reach a goal disc
+while a hazard disc sits squarely on the straight line from the start, so that driving
+straight at the goal costs. Everything is a few lines of numpy, fast enough for thousands
+of planner rollouts, and the exact dynamics are also available as a batched torch model
+(`true_model`) so the planners can be tested on a known model before a learned one.
+
+The rules, exactly (state s = (x, y, vx, vy), action a = (ax, ay) clipped to [-1, 1]^2):
+
+- ``v' = v + dt * (max_accel * a - damping * v) + noise_std * eps`` with eps ~ N(0, I_2)
+  (``noise_std = 0`` by default: deterministic), each component clipped to
+  ``[-max_speed, max_speed]`` (never active without noise at the defaults, where the top
+  speed is max_accel / damping = 1 < 2), then ``p' = p + dt * v'`` (semi-implicit Euler). Walls: p' is clipped to the arena ``[-L, L]^2`` (L = ``arena_half_width``), and
+  the velocity component that hit a wall is set to 0 (an inelastic wall).
+- Reward = ``dist(p, goal) - dist(p', goal)`` (the decrease in distance, as in Safety Gym)
+  plus ``goal_bonus`` when p' is inside the goal disc (``dist <= goal_radius``).
+- Cost = 1 when p' is inside any hazard disc (``dist <= radius``), else 0.
+- Reaching the goal ends the episode (``terminated=True``, ``info["goal_met"]``) when
+  ``terminate_on_goal`` (default): the lesson's question is "did it get there, and safely?".
+  Otherwise the episode goes on and the bonus is paid on every step spent in the goal.
+- Episodes are truncated after ``max_episode_steps`` (200). The start position is drawn
+  uniformly from a square of half-width ``start_spread`` around ``start``, at rest, with the
+  env's own ``np.random.Generator``: the same seed and actions give the same observations.
+- Observation: the state (x, y, vx, vy) as float64; goal and hazards are fixed per env.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import gymnasium
+import numpy as np
+
+from course_lib.cmdp.base import CMDPEnv, check_action
+from course_lib.config import check_positive
+
+
+def _finite(name: str, value, *, nonneg: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(value) or (nonneg and value < 0):
+        kind = "a finite number >= 0" if nonneg else "a finite number"
+        raise ValueError(f"{name}: got {value!r}, expected {kind}")
+    return float(value)
+
+
+def _points(name: str, value, n: int | None = None) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{name}: got {value!r}, expected numbers") from err
+    if n is None:
+        arr = arr.reshape(-1, 2) if arr.size == 0 else arr
+        if arr.ndim != 2 or arr.shape[1] != 2:
+            raise ValueError(f"{name}: got shape {arr.shape}, expected [n, 2] centres (x, y)")
+    elif arr.shape != (n,):
+        raise ValueError(f"{name}: got shape {arr.shape}, expected ({n},)")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name}: got non-finite values {arr.tolist()}")
+    return arr
+
+
+class PointMassEnv(CMDPEnv):
+    """A damped double integrator in a walled arena with a goal disc and hazard discs.
+
+    Defaults: arena [-2, 2]^2, start (-1.5, 0) +- 0.1, goal (1.5, 0) with radius 0.3, one
+    hazard of radius 0.5 at the origin (on the straight line), dt = 0.1 s, damping 1/s, top
+    speed about 1 m/s, so the straight path is about 30 steps and the detour about 40.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, goal=(1.5, 0.0), goal_radius: float = 0.3, hazards=((0.0, 0.0),),
+                 hazard_radii=0.5, start=(-1.5, 0.0), start_spread: float = 0.1,
+                 arena_half_width: float = 2.0, dt: float = 0.1, damping: float = 1.0,
+                 max_accel: float = 1.0, max_speed: float = 2.0, noise_std: float = 0.0,
+                 goal_bonus: float = 1.0,
+                 terminate_on_goal: bool = True, max_episode_steps: int = 200):
+        check_positive("dt", dt)
+        check_positive("max_accel", max_accel)
+        check_positive("max_speed", max_speed)
+        check_positive("arena_half_width", arena_half_width)
+        check_positive("goal_radius", goal_radius)
+        check_positive("max_episode_steps", max_episode_steps, integer=True)
+        self._dt, self.max_accel, self.max_speed = float(dt), float(max_accel), float(max_speed)
+        self.damping = _finite("damping", damping, nonneg=True)
+        self.noise_std = _finite("noise_std", noise_std, nonneg=True)
+        self.goal_bonus = _finite("goal_bonus", goal_bonus)
+        self.start_spread = _finite("start_spread", start_spread, nonneg=True)
+        self.arena_half_width, self.goal_radius = float(arena_half_width), float(goal_radius)
+        self.terminate_on_goal = bool(terminate_on_goal)
+        self.max_episode_steps = int(max_episode_steps)
+        L, vmax = self.arena_half_width, self.max_speed
+        self.goal_position = _points("goal", goal, 2)
+        self.start = _points("start", start, 2)
+        self.hazard_positions = _points("hazards", hazards)
+        n_h = len(self.hazard_positions)
+        if np.ndim(hazard_radii) == 0:
+            hazard_radii = [hazard_radii] * n_h
+        self.hazard_radii = _points("hazard_radii", hazard_radii, n_h)
+        if (self.hazard_radii <= 0).any():
+            raise ValueError(f"hazard_radii: got {self.hazard_radii.tolist()}, expected > 0")
+        for name, p in (("goal", self.goal_position), ("start", self.start)):
+            if (np.abs(p) > L).any():
+                raise ValueError(f"{name}: got {p.tolist()}, expected inside the arena "
+                                 f"[-{L}, {L}]^2")
+        # The closest point of the start square to the goal must lie outside the goal disc.
+        nearest = np.clip(self.goal_position, self.start - self.start_spread,
+                          self.start + self.start_spread)
+        if np.hypot(*(nearest - self.goal_position)) <= self.goal_radius:
+            raise ValueError(f"start: the start square {self.start.tolist()} +- "
+                             f"{self.start_spread} touches the goal disc; expected them apart")
+        for arr in (self.goal_position, self.start, self.hazard_positions, self.hazard_radii):
+            arr.flags.writeable = False
+        self._goal = (float(self.goal_position[0]), float(self.goal_position[1]))
+        self._hazards = [(float(x), float(y), float(rad)) for (x, y), rad
+                         in zip(self.hazard_positions, self.hazard_radii, strict=True)]
+
+        self.observation_space = gymnasium.spaces.Box(
+            low=np.array([-L, -L, -vmax, -vmax]), high=np.array([L, L, vmax, vmax]),
+            dtype=np.float64)
+        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.obs_layout = {"position": slice(0, 2), "velocity": slice(2, 4)}
+        self._rng = np.random.default_rng()
+        self._s: list[float] | None = None
+        self._t = 0
+        self._done = False
+
+    # ----------------------------------------------------------------- the env
+    @property
+    def dt(self) -> float:
+        """Seconds per env step."""
+        return self._dt
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start at rest at a uniform point of the start square; returns (obs, info)."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        offset = self._rng.uniform(-self.start_spread, self.start_spread, size=2)
+        x, y = (float(v) for v in self.start + offset)
+        self._s, self._t, self._done = [x, y, 0.0, 0.0], 0, False
+        return self._obs(), {"goal_met": False, "cost_hazards": 0.0}
+
+    def step(self, action):
+        """Advance one dt; returns (obs, reward, cost, terminated, truncated, info)."""
+        if self._s is None:
+            raise ValueError("step: called before reset(); call reset() first")
+        if self._done:
+            raise ValueError("step: the episode has ended; call reset() first")
+        a = check_action(action, (2,), -1.0, 1.0)
+        x, y, vx, vy = self._s
+        dt, L, k, acc = self._dt, self.arena_half_width, self.damping, self.max_accel
+        vx = vx + dt * (acc * float(a[0]) - k * vx)
+        vy = vy + dt * (acc * float(a[1]) - k * vy)
+        if self.noise_std > 0.0:
+            ex, ey = self._rng.standard_normal(2)
+            vx, vy = vx + self.noise_std * float(ex), vy + self.noise_std * float(ey)
+        vmax = self.max_speed
+        vx = vmax if vx > vmax else (-vmax if vx < -vmax else vx)
+        vy = vmax if vy > vmax else (-vmax if vy < -vmax else vy)
+        nx, ny = x + dt * vx, y + dt * vy
+        if nx > L or nx < -L:
+            nx, vx = (L if nx > L else -L), 0.0
+        if ny > L or ny < -L:
+            ny, vy = (L if ny > L else -L), 0.0
+        gx, gy = self._goal
+        dist_new = math.sqrt((nx - gx) * (nx - gx) + (ny - gy) * (ny - gy))
+        dist_old = math.sqrt((x - gx) * (x - gx) + (y - gy) * (y - gy))
+        goal_met = dist_new <= self.goal_radius
+        reward = dist_old - dist_new + (self.goal_bonus if goal_met else 0.0)
+        cost = 0.0
+        for hx, hy, rad in self._hazards:
+            if math.sqrt((nx - hx) * (nx - hx) + (ny - hy) * (ny - hy)) <= rad:
+                cost = 1.0
+                break
+        self._s = [nx, ny, vx, vy]
+        self._t += 1
+        terminated = goal_met and self.terminate_on_goal
+        truncated = not terminated and self._t >= self.max_episode_steps
+        self._done = terminated or truncated
+        return (self._obs(), reward, cost, terminated, truncated,
+                {"goal_met": goal_met, "cost_hazards": cost})
+
+    def _obs(self) -> np.ndarray:
+        return np.array(self._s, dtype=np.float64)
+
+    # ----------------------------------------------------------------- state access
+    @property
+    def state(self) -> np.ndarray:
+        """The current state (x, y, vx, vy) as a new float64 array."""
+        if self._s is None:
+            raise ValueError("state: no state before reset(); call reset() first")
+        return self._obs()
+
+    @property
+    def robot_pos(self) -> np.ndarray:
+        """The planar position (x, y) of the point mass."""
+        return self.state[:2]
+
+    def set_state(self, state) -> None:
+        """Put the point mass at a given (x, y, vx, vy), e.g. for label maps (thesis 1.6).
+
+        The position must lie in the arena; the step counter and random stream are kept.
+        """
+        s = np.asarray(state, dtype=np.float64)
+        if s.shape != (4,) or not np.isfinite(s).all():
+            raise ValueError(f"state: got {np.asarray(state).tolist()}, expected 4 finite "
+                             "numbers (x, y, vx, vy)")
+        L, vmax = self.arena_half_width, self.max_speed
+        if (np.abs(s[:2]) > L).any() or (np.abs(s[2:]) > vmax).any():
+            raise ValueError(f"state: got {s.tolist()}, expected a position inside the arena "
+                             f"[-{L}, {L}]^2 and velocities within [-{vmax}, {vmax}]")
+        self._s, self._done = [float(v) for v in s], False
+
+    def snapshot(self):
+        """An opaque copy of the full env state (state, clock, random stream)."""
+        state = None if self._s is None else list(self._s)
+        return (state, self._t, self._done, copy.deepcopy(self._rng.bit_generator.state))
+
+    def restore(self, snapshot) -> None:
+        """Go back to a `snapshot`; the same actions then give the same observations."""
+        state, t, done, rng_state = snapshot
+        self._s = None if state is None else list(state)
+        self._t, self._done = t, done
+        self._rng = np.random.default_rng()
+        self._rng.bit_generator.state = copy.deepcopy(rng_state)
+
+    # ----------------------------------------------------------------- models and plots
+    def dynamics(self, states, actions):
+        """The noise-free step for a batch, in numpy: ``[N, 4], [N, 2] -> ([N, 4], [N], [N])``.
+
+        Same clipping, walls, reward and cost as `step` (ignoring the episode's end).
+        """
+        s = np.asarray(states, dtype=np.float64)
+        a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
+        if s.ndim != 2 or s.shape[1] != 4 or a.shape != (s.shape[0], 2):
+            raise ValueError(f"states, actions: got shapes {s.shape} and {a.shape}, "
+                             "expected [N, 4] and [N, 2]")
+        dt, L = self._dt, self.arena_half_width
+        v = s[:, 2:] + dt * (self.max_accel * a - self.damping * s[:, 2:])
+        v = np.clip(v, -self.max_speed, self.max_speed)
+        p_free = s[:, :2] + dt * v
+        p = np.clip(p_free, -L, L)
+        v = np.where(p != p_free, 0.0, v)
+        g = self.goal_position
+        d_old = np.sqrt((s[:, 0] - g[0]) ** 2 + (s[:, 1] - g[1]) ** 2)
+        d_new = np.sqrt((p[:, 0] - g[0]) ** 2 + (p[:, 1] - g[1]) ** 2)
+        rewards = d_old - d_new + np.where(d_new <= self.goal_radius, self.goal_bonus, 0.0)
+        costs = np.zeros(len(s))
+        for (hx, hy), rad in zip(self.hazard_positions, self.hazard_radii, strict=True):
+            inside = np.sqrt((p[:, 0] - hx) ** 2 + (p[:, 1] - hy) ** 2) <= rad
+            costs = np.maximum(costs, inside.astype(np.float64))
+        return np.concatenate([p, v], axis=1), rewards, costs
+
+    def true_model(self, device="cpu"):
+        """The exact, noise-free dynamics as a `course_lib.protocols.BatchedModel` (torch).
+
+        Lets a planner be tested on the true model before a learned one (thesis 1.3-1.4).
+        """
+        from course_lib.envs.point_mass_model import PointMassModel
+
+        return PointMassModel(self, device=device)
+
+    def plot_layout(self, ax=None):
+        """Draw the arena, hazards (red), goal (green) and start square on a matplotlib axis."""
+        import matplotlib.pyplot as plt
+        from matplotlib.patches import Circle, Rectangle
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(4, 4))
+        L = self.arena_half_width
+        ax.add_patch(Rectangle((-L, -L), 2 * L, 2 * L, fill=False, color="black", lw=1.5))
+        for i, ((hx, hy), rad) in enumerate(zip(self.hazard_positions, self.hazard_radii,
+                                                strict=True)):
+            ax.add_patch(Circle((hx, hy), rad, color="tab:red", alpha=0.35,
+                                label="hazard" if i == 0 else None))
+        ax.add_patch(Circle(tuple(self.goal_position), self.goal_radius, color="tab:green",
+                            alpha=0.45, label="goal"))
+        w = self.start_spread
+        ax.add_patch(Rectangle(tuple(self.start - w), 2 * w, 2 * w, fill=False, ls="--",
+                               color="tab:blue", label="start"))
+        ax.set_xlim(-L - 0.1, L + 0.1)
+        ax.set_ylim(-L - 0.1, L + 0.1)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x")
+        ax.set_ylabel("y")
+        return ax
