@@ -1,0 +1,24 @@
+"""Loops forever in one function; the others are right.
+FAILS: test_episodic_cost
+PASSES: test_discounted_return_matches_reference, test_feasibility_threshold
+"""
+
+import numpy as np
+
+
+def discounted_return(rewards, gamma):
+    rewards = np.asarray(rewards, dtype=float)
+    return float(np.sum(gamma ** np.arange(len(rewards)) * rewards))
+
+
+def episodic_cost(costs):
+    while True:
+        pass
+
+
+def estimate_jc(episode_costs):
+    return float(np.mean([np.sum(c) for c in episode_costs]))
+
+
+def is_feasible(episode_costs, d):
+    return estimate_jc(episode_costs) <= d
