@@ -27,8 +27,8 @@ class CMDPEnv:
 
     metadata: dict[str, Any] = {"render_modes": []}
     render_mode: str | None = None
-    observation_space: gymnasium.spaces.Box
-    action_space: gymnasium.spaces.Box
+    observation_space: gymnasium.spaces.Space
+    action_space: gymnasium.spaces.Space
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         raise NotImplementedError  # pragma: no cover - abstract

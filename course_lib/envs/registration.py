@@ -20,6 +20,7 @@ _SPECS: dict[str, tuple[str, dict, int]] = {
     "course_lib/SafeCarGoal0-v0": ("course_lib.envs.goal:GoalEnv", {"robot": "car", "level": 0}, 1000),
     "course_lib/SafePointGoal0-v0": ("course_lib.envs.goal:GoalEnv", {"robot": "point", "level": 0}, 1000),
     "course_lib/PointMass-v0": ("course_lib.envs.point_mass:PointMassEnv", {}, 200),
+    "course_lib/Grid-v0": ("course_lib.cmdp.tabular:GridCMDP", {}, 200),
 }
 ENV_IDS = tuple(_SPECS)
 
