@@ -1,0 +1,105 @@
+"""Drawings laid over the MuJoCo scene for the lessons: where the robot went, where it
+should go, and what the planner considered (thesis 1.3-1.5 and 3.3).
+
+- the executed path: a line through the robot's planar positions;
+- the current goal: a green ring of the goal radius with a short post, visible from far;
+- the planner's candidate futures: one polyline per sampled action sequence, from the
+  robot through the H predicted positions (an array ``[K, H, 2]``); sequences whose
+  predicted cost is positive are drawn orange, the chosen one dark blue.
+
+Each function returns a meshcat object; callers decide where and when to send it.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+with warnings.catch_warnings():
+    warnings.filterwarnings("ignore", message="zmq.eventloop.ioloop is deprecated")
+    import meshcat.geometry as mg
+
+from course_lib.viz.meshcat_scene import hex_color
+
+OVERLAY_Z = 0.03  # just above the hazard discs (their top is at z = 0.03)
+PATH_RGBA = (0.45, 0.15, 0.75, 1.0)  # violet: unlike the red car and the green goal
+GOAL_RGBA = (0.0, 0.65, 0.0, 1.0)
+FUTURE_RGB = np.array([0.35, 0.45, 0.95])
+COSTLY_RGB = np.array([1.0, 0.55, 0.0])
+CHOSEN_RGB = np.array([0.05, 0.05, 0.45])
+
+
+def planar_points(points, name: str = "points") -> np.ndarray:
+    """Check and return an ``[N, 2]`` float array of planar positions."""
+    arr = np.asarray(points, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 2 or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: got an array of shape {arr.shape}, expected finite "
+                         "planar positions of shape [N, 2]")
+    return arr
+
+
+def lift(xy: np.ndarray, z: float = OVERLAY_Z) -> np.ndarray:
+    """Planar points ``[N, 2]`` -> ``[3, N]`` float32 points at height z (meshcat's layout)."""
+    out = np.empty((3, len(xy)), dtype=np.float32)
+    out[:2] = xy.T
+    out[2] = z
+    return out
+
+
+def path_line(xy, rgba=PATH_RGBA) -> mg.Line:
+    """The executed path through planar positions ``xy`` ``[N, 2]`` (N >= 1)."""
+    xy = planar_points(xy, "path")
+    if len(xy) == 1:  # a line needs two points; a single one is drawn as a dot-length line
+        xy = np.repeat(xy, 2, axis=0)
+    return mg.Line(mg.PointsGeometry(lift(xy)), mg.LineBasicMaterial(color=hex_color(rgba)))
+
+
+def goal_marker(radius: float, rgba=GOAL_RGBA, height: float = 0.6) -> mg.LineSegments:
+    """A ring of ``radius`` on the floor and a post at its centre, around the origin."""
+    if not isinstance(radius, (int, float)) or not radius > 0:
+        raise ValueError(f"radius: got {radius!r}, expected a positive number")
+    theta = np.linspace(0.0, 2 * np.pi, 49)
+    ring = np.stack([radius * np.cos(theta), radius * np.sin(theta)], -1)
+    segments = np.stack([ring[:-1], ring[1:]], 1).reshape(-1, 2)
+    pts = lift(segments, 0.005)
+    post = np.array([[0, 0], [0, 0]], dtype=np.float32)
+    post_pts = lift(post, 0.0)
+    post_pts[2, 1] = height
+    points = np.concatenate([pts, post_pts], axis=1)
+    return mg.LineSegments(mg.PointsGeometry(points),
+                           mg.LineBasicMaterial(color=hex_color(rgba)))
+
+
+def futures_segments(start_xy, positions, costs=None, chosen: int | None = None):
+    """The planner's K candidate futures as coloured line segments.
+
+    ``start_xy``: the robot's planar position; ``positions``: ``[K, H, 2]`` predicted
+    planar positions (horizon H, samples K); ``costs``: optional ``[K]`` predicted costs
+    (positive ones drawn orange); ``chosen``: optional index of the executed sequence.
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    if pos.ndim != 3 or pos.shape[2] != 2 or pos.shape[0] < 1 or pos.shape[1] < 1:
+        raise ValueError(f"positions: got an array of shape {pos.shape}, expected "
+                         "[K, H, 2] planar positions (K samples, horizon H)")
+    if not np.all(np.isfinite(pos)):
+        raise ValueError("positions: got non-finite values, expected finite positions")
+    K, H, _ = pos.shape
+    start = planar_points(np.reshape(start_xy, (1, 2)), "start_xy")
+    chain = np.concatenate([np.broadcast_to(start, (K, 1, 2)), pos], axis=1)  # [K, H+1, 2]
+    seg = np.stack([chain[:, :-1], chain[:, 1:]], axis=2)  # [K, H, 2 ends, 2]
+    assert seg.shape == (K, H, 2, 2)
+    colours = np.broadcast_to(FUTURE_RGB, (K, 3)).copy()
+    if costs is not None:
+        c = np.asarray(costs, dtype=np.float64).reshape(-1)
+        if c.shape != (K,):
+            raise ValueError(f"costs: got shape {np.shape(costs)}, expected [K] = [{K}]")
+        colours[c > 0] = COSTLY_RGB
+    if chosen is not None:
+        if not isinstance(chosen, (int, np.integer)) or not 0 <= chosen < K:
+            raise ValueError(f"chosen: got {chosen!r}, expected an index in [0, {K})")
+        colours[chosen] = CHOSEN_RGB
+    vertex_colours = np.repeat(colours, 2 * H, axis=0).T.astype(np.float32)  # [3, K*H*2]
+    points = lift(seg.reshape(-1, 2), OVERLAY_Z + 0.005)
+    return mg.LineSegments(mg.PointsGeometry(points, color=vertex_colours),
+                           mg.LineBasicMaterial(vertexColors=True))

@@ -1,0 +1,286 @@
+"""Record an episode as a Meshcat animation in one self-contained HTML file (thesis 3.1, 3.3).
+
+A recording needs no server and no browser: `OfflineWindow` takes the place of meshcat's
+zmq connection and keeps the scene (objects, transforms, properties, the animation) in
+memory, applying commands exactly as the server would; `static_html` then writes the
+scene and meshcat's bundled viewer (three.js included) into one HTML page that plays
+offline, in a browser, in JupyterLab, on JupyterHub or Colab.
+
+`record_episode` rolls a policy (any callable obs -> action, or "random" / "zero") out in
+an env that exposes ``model`` / ``data`` (the Goal task does), one animation key per
+env step at real-time speed, with the executed path growing as the car drives and the
+goal ring following the goal. `view_mode` says whether a notebook's browser can reach the
+live server or should get the static inline view (see its docstring for what is detected).
+"""
+
+from __future__ import annotations
+
+import base64
+import html as html_lib
+import os
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+with warnings.catch_warnings():
+    warnings.filterwarnings("ignore", message="zmq.eventloop.ioloop is deprecated")
+    import meshcat
+    import meshcat.animation
+    import umsgpack
+    from meshcat.servers.tree import SceneTree, find_node, walk
+    from meshcat.servers.zmqserver import VIEWER_ROOT
+
+from course_lib.config import check_positive
+from course_lib.viz import overlays
+from course_lib.viz.meshcat_scene import MujocoScene, pose_matrix
+
+VIEW_ENV = "COURSE_LIB_VIEW"
+PATH_CHUNK = 25  # env steps per path piece: the path appears piece by piece as it is driven
+
+
+def view_mode() -> str:
+    """``"live"`` when the notebook's browser can reach a server on the kernel's machine,
+    else ``"static"`` (the scene is embedded in the notebook output instead).
+
+    $COURSE_LIB_VIEW = live | static decides when set. Otherwise static is chosen on
+    JupyterHub ($JUPYTERHUB_API_TOKEN or $JUPYTERHUB_USER), Colab ($COLAB_RELEASE_TAG or
+    google.colab imported) and kernels reached over SSH ($SSH_CONNECTION), where the
+    browser runs elsewhere and 127.0.0.1 is not the kernel's machine. A remote JupyterLab
+    that none of these reveal needs COURSE_LIB_VIEW=static.
+    """
+    forced = os.environ.get(VIEW_ENV, "").strip().lower()
+    if forced:
+        if forced not in ("live", "static"):
+            raise ValueError(f"{VIEW_ENV}: got {forced!r}, expected 'live' or 'static'")
+        return forced
+    remote = ("JUPYTERHUB_API_TOKEN", "JUPYTERHUB_USER", "COLAB_RELEASE_TAG", "SSH_CONNECTION")
+    if any(os.environ.get(key) for key in remote) or "google.colab" in sys.modules:
+        return "static"
+    return "live"
+
+
+class OfflineWindow:
+    """Meshcat's connection object without a server: it applies each command to an
+    in-memory scene tree, the way the server does, and packs floats in single precision
+    (the browser draws in float32 anyway), which keeps long recordings small."""
+
+    web_url = None
+
+    def __init__(self):
+        self.tree = SceneTree()
+
+    def send(self, command) -> None:
+        data = command.lower()
+        packed = umsgpack.packb(data, force_float_precision="single")
+        kind = data["type"]
+        if kind == "set_animation":
+            self.tree.animation = packed  # the viewer resolves each clip's own path
+            return
+        path = [p for p in data["path"].split("/") if p]
+        if kind == "delete":
+            if path:
+                find_node(self.tree, path[:-1]).pop(path[-1], None)
+            else:
+                self.tree = SceneTree()
+            return
+        node = find_node(self.tree, path)
+        if kind == "set_object":
+            node.object, node.properties = packed, []
+        elif kind == "set_transform":
+            node.transform = packed
+        elif kind == "set_property":
+            node.properties.append(packed)
+        else:
+            raise ValueError(f"command: got type {kind!r}, expected a scene command")
+
+    def commands(self) -> list[bytes]:
+        """Every packed command needed to rebuild the scene, parents before children and
+        the animation last."""
+        out, animations = [], []
+        for node in walk(self.tree):
+            if node.object is not None:
+                out.append(node.object)
+            out.extend(node.properties)
+            if node.transform is not None:
+                out.append(node.transform)
+            if node.animation is not None:
+                animations.append(node.animation)
+        return out + animations
+
+    def get_scene(self) -> str:
+        return static_html(self.commands())
+
+
+def offline_visualizer() -> meshcat.Visualizer:
+    """A `meshcat.Visualizer` that records into memory (see `OfflineWindow`)."""
+    return meshcat.Visualizer(window=OfflineWindow())
+
+
+def static_html(commands: list[bytes], title: str = "course_lib: Meshcat scene") -> str:
+    """One HTML page holding meshcat's viewer and the given packed commands; it replays
+    them synchronously and in order when the page loads, with no network access."""
+    viewer_js = Path(VIEWER_ROOT, "main.min.js").read_text(encoding="utf-8")
+    blobs = ",\n".join(f'"{base64.b64encode(c).decode("ascii")}"' for c in commands)
+    return f"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>{html_lib.escape(title)}</title>
+<style>body {{margin: 0;}} #meshcat-pane {{width: 100vw; height: 100vh; overflow: hidden;}}</style>
+</head><body><div id="meshcat-pane"></div>
+<script>{viewer_js}</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+var commands = [{blobs}];
+for (var i = 0; i < commands.length; i++) {{
+  var raw = atob(commands[i]);
+  var bytes = new Uint8Array(raw.length);
+  for (var j = 0; j < raw.length; j++) {{ bytes[j] = raw.charCodeAt(j); }}
+  viewer.handle_command_bytearray(bytes);
+}}
+</script></body></html>
+"""
+
+
+def inline_html(page: str, height: int = 420) -> str:
+    """A notebook output that shows ``page`` in an iframe (srcdoc): it needs no server,
+    so it works where the live view cannot be reached."""
+    check_positive("height", height, integer=True)
+    return (f'<div style="height:{height}px;width:100%;resize:both;overflow:hidden">'
+            f'<iframe srcdoc="{html_lib.escape(page, quote=True)}" '
+            'style="width:100%;height:100%;border:none"></iframe></div>')
+
+
+class Recording:
+    """A recorded episode: the HTML page and what happened in it."""
+
+    def __init__(self, page: str, steps: int, fps: float, episode_return: float,
+                 episode_cost: float, goals: int, path: np.ndarray):
+        self.html = page
+        self.steps = steps
+        self.fps = fps
+        self.episode_return = episode_return
+        self.episode_cost = episode_cost
+        self.goals = goals
+        self.path = path
+
+    @property
+    def size_bytes(self) -> int:
+        return len(self.html.encode("utf-8"))
+
+    def save(self, path) -> Path:
+        """Write the self-contained HTML file (parent folders are created)."""
+        out = Path(path)
+        if out.suffix.lower() not in (".html", ".htm"):
+            raise ValueError(f"path: got {str(path)!r}, expected a file name ending in .html")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(self.html, encoding="utf-8")
+        return out
+
+    def display(self, height: int = 420):
+        """The inline view for a notebook (an IPython HTML object)."""
+        from IPython.display import HTML
+        return HTML(inline_html(self.html, height))
+
+    def _repr_html_(self) -> str:
+        return inline_html(self.html)
+
+    def __repr__(self) -> str:
+        return (f"Recording({self.steps} steps at {self.fps:g} fps, return "
+                f"{self.episode_return:.2f}, cost {self.episode_cost:g}, goals {self.goals}, "
+                f"{self.size_bytes / 1e6:.2f} MB)")
+
+
+def resolve_policy(policy, env, seed: int | None):
+    """A callable obs -> action from "random" (uniform in the action box, seeded),
+    "zero", or any callable."""
+    low = np.asarray(env.action_space.low, dtype=np.float64)
+    high = np.asarray(env.action_space.high, dtype=np.float64)
+    if callable(policy):
+        return policy
+    if policy == "random":
+        rng = np.random.default_rng(seed)
+        return lambda obs: rng.uniform(low, high)
+    if policy == "zero":
+        return lambda obs: np.zeros_like(low)
+    raise ValueError(f"policy: got {policy!r}, expected 'random', 'zero' or a callable "
+                     "obs -> action")
+
+
+def _compress(animation: meshcat.animation.Animation) -> None:
+    """Drop keys equal to both neighbours: a body at rest (the vase, the goal between two
+    visits) then costs two keys instead of one per step; playback is unchanged."""
+    for clip in animation.clips.values():
+        for track in clip.tracks.values():
+            values = track.values
+            keep = [i for i in range(len(values)) if i in (0, len(values) - 1)
+                    or values[i] != values[i - 1] or values[i] != values[i + 1]]
+            track.frames = [track.frames[i] for i in keep]
+            track.values = [values[i] for i in keep]
+
+
+def _goal_pose(env) -> np.ndarray:
+    x, y = np.asarray(env.goal_position, dtype=np.float64)[:2]
+    return pose_matrix([x, y, 0.0])
+
+
+def record_episode(env, policy="random", steps: int | None = None, seed: int | None = 0,
+                   fps: float | None = None, show_path: bool = True) -> Recording:
+    """Roll ``policy`` out for ``steps`` env steps (None: until the episode ends) from
+    ``env.reset(seed=seed)`` and record it as a Meshcat animation at ``fps`` frames per
+    second (default: real time, 1 / env.dt)."""
+    for attr in ("model", "data", "reset", "step", "action_space"):
+        if not hasattr(env, attr):
+            raise ValueError(f"env: got {type(env).__name__} without {attr!r}, expected a "
+                             "MuJoCo env with model, data and the CMDP step")
+    if steps is not None:
+        check_positive("steps", steps, integer=True)
+    act = resolve_policy(policy, env, seed)
+    fps = float(fps) if fps is not None else 1.0 / float(getattr(env, "dt", 1 / 30))
+    check_positive("fps", fps)
+    obs, _ = env.reset(seed=seed)
+    scene = MujocoScene(env.model)
+    vis = offline_visualizer()
+    scene.draw(vis, env.data)
+    has_goal = hasattr(env, "goal_position")
+    if has_goal:
+        radius = float(getattr(env, "goal_radius", 0.3))
+        vis["/overlays/goal"].set_object(overlays.goal_marker(radius))
+        vis["/overlays/goal"].set_transform(_goal_pose(env))
+    anim = meshcat.animation.Animation(default_framerate=fps)
+    positions = [np.asarray(env.robot_pos, dtype=np.float64)[:2]] if hasattr(env, "robot_pos") else []
+    ret = cost = 0.0
+    goals = t = 0
+    while steps is None or t < steps:
+        obs, reward, c, terminated, truncated, info = env.step(act(obs))
+        t += 1
+        ret, cost = ret + float(reward), cost + float(c)
+        goals += int(info.get("goal_met", 0))  # a count under action repeat
+        with anim.at_frame(vis, t) as frame:
+            for body in scene.moving_bodies:
+                frame[scene.body_paths[body]].set_transform(scene.body_pose(env.data, body))
+            if has_goal:
+                frame["/overlays/goal"].set_transform(_goal_pose(env))
+        if positions:
+            positions.append(np.asarray(env.robot_pos, dtype=np.float64)[:2])
+        if terminated or truncated:
+            break
+    path = np.asarray(positions).reshape(-1, 2)
+    if show_path and len(path) > 1:
+        _add_growing_path(vis, anim, path)
+    _compress(anim)
+    if t > 0:
+        vis.set_animation(anim, play=True, repetitions=1)
+    return Recording(vis.static_html(), t, fps, ret, cost, goals, path)
+
+
+def _add_growing_path(vis, anim, path: np.ndarray) -> None:
+    """The executed path in pieces of PATH_CHUNK steps, each shown from the frame the
+    robot starts driving it (a "visible" track per piece)."""
+    for start in range(0, len(path) - 1, PATH_CHUNK):
+        node = f"/overlays/path/p{start:05d}"
+        vis[node].set_object(overlays.path_line(path[start:start + PATH_CHUNK + 1]))
+        with anim.at_frame(vis, 0) as frame:
+            frame[node].set_property("visible", "boolean", start == 0)
+        if start > 0:
+            with anim.at_frame(vis, start) as frame:
+                frame[node].set_property("visible", "boolean", True)
