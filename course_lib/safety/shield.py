@@ -1,0 +1,167 @@
+"""A safety shield for random exploration: collect data without driving into hazards (thesis 1.6).
+
+The first data set of the learning loop comes from random actions (thesis 3.3), and random
+actions blunder into hazards. The shield keeps the randomness but filters it:
+
+1. draw ``n_proposals`` uniform random actions (the exploration proposals);
+2. take the first proposal whose next state is **safe** by the lookahead of a source
+   (`SimulatorSource` or `ModelSource`): its own step is cost-free and no candidate held
+   for k steps from where it leads reaches a hazard. Proposals that lead to a critical or
+   unsafe state are rejected;
+3. when none qualifies (the robot is already in a critical or unsafe state), fall back to
+   the **safest candidate** from the current state: the fewest hazard steps over the
+   lookahead, then the lowest hit probability; ties are broken at random.
+
+Because the first safe proposal is taken, the action is uniform over the safe part of the
+proposals: exploration stays random where it is safe. `explore` runs episodes with or
+without a shield and records what the data looks like (cost, unsafe samples, positions).
+"""
+
+from __future__ import annotations
+
+import numbers
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from course_lib.safety.continuous import check_candidates
+from course_lib.safety.labels import check_epsilon, check_lookahead
+
+
+class ShieldStats(NamedTuple):
+    """How often the shield stepped in: decisions, proposals rejected, fallbacks used."""
+
+    decisions: int
+    rejected: int
+    fallbacks: int
+
+
+class Shield:
+    """Random exploration filtered by a lookahead, for safe data collection (thesis 1.6, 3.3).
+
+    ``source``: a `SimulatorSource` (the state passed to `act` is ignored; the env's own
+    state is used) or a `ModelSource` (the observation is the state). ``candidates``
+    ``[C, A]``: the held actions of the lookahead and the fallback set; ``lookahead``: k;
+    ``epsilon``: the negligible probability; ``low`` / ``high``: the action box of the
+    proposals; ``seed``: fixes every random choice.
+    """
+
+    def __init__(self, source, candidates, lookahead: int = 10, epsilon: float = 0.0,
+                 n_proposals: int = 8, low=-1.0, high=1.0, seed: int | None = 0):
+        self.source = source
+        self.candidates = check_candidates(candidates, source.action_dim)
+        self.lookahead = check_lookahead(lookahead)
+        self.epsilon = check_epsilon(epsilon)
+        if isinstance(n_proposals, bool) or not isinstance(n_proposals, numbers.Integral) \
+                or n_proposals < 1:
+            raise ValueError(f"n_proposals: got {n_proposals!r}, expected an integer >= 1")
+        self.n_proposals = int(n_proposals)
+        self.low = np.broadcast_to(np.asarray(low, np.float64), (source.action_dim,)).copy()
+        self.high = np.broadcast_to(np.asarray(high, np.float64), (source.action_dim,)).copy()
+        self.rng = np.random.default_rng(seed)
+        self._decisions = self._rejected = self._fallbacks = 0
+
+    @property
+    def stats(self) -> ShieldStats:
+        """Counts since construction (or `reset_stats`)."""
+        return ShieldStats(self._decisions, self._rejected, self._fallbacks)
+
+    def reset_stats(self) -> None:
+        self._decisions = self._rejected = self._fallbacks = 0
+
+    def safest_candidate(self, state) -> int:
+        """Index of the candidate with the fewest hazard steps, then lowest hit probability."""
+        look = self.source.lookahead(state, self.candidates, self.lookahead, count_steps=True)
+        steps, prob = look.cost_steps[0], look.hit_prob[0]
+        best = np.flatnonzero((steps == steps.min()) & (prob == prob[steps == steps.min()].min()))
+        return int(self.rng.choice(best))
+
+    def act(self, state=None) -> np.ndarray:
+        """One shielded exploration action for the current state, ``[A]`` float64."""
+        if getattr(self.source, "uses_env_state", False):
+            state = None  # the simulator reads the env's own, complete state
+        proposals = self.rng.uniform(self.low, self.high, size=(self.n_proposals, len(self.low)))
+        chosen = self.source.first_safe_successor(state, proposals, self.candidates,
+                                                  self.lookahead, self.epsilon)
+        self._decisions += 1
+        if chosen is not None:
+            self._rejected += chosen
+            return proposals[chosen].copy()
+        self._rejected += self.n_proposals
+        self._fallbacks += 1
+        return self.candidates[self.safest_candidate(state)].copy()
+
+
+class ExplorationLog(NamedTuple):
+    """What exploration produced: per-episode costs ``[n_episodes]``; per transition the
+    observations ``[T, S]``, actions ``[T, A]``, next observations ``[T, S]``, rewards and
+    costs ``[T]``, robot positions after the step ``[T, 2]`` (NaN when the env has none)
+    and episode ids ``[T]``; the shield's counts and the wall time."""
+
+    episode_costs: np.ndarray
+    observations: np.ndarray
+    actions: np.ndarray
+    next_observations: np.ndarray
+    rewards: np.ndarray
+    costs: np.ndarray
+    positions: np.ndarray
+    episodes: np.ndarray
+    stats: ShieldStats | None
+    wall_s: float
+
+
+def explore(env, n_episodes: int, shield: Shield | None = None, seed: int = 0,
+            max_steps: int | None = None, progress: bool = False) -> ExplorationLog:
+    """Random (or shielded random) exploration of a 6-tuple env, as in thesis 3.3 / 1.6.
+
+    Episode e is reset with seed ``seed + e``; unshielded actions come from a generator
+    seeded by ``seed``. ``max_steps`` caps each episode's length (default: the env's own).
+    """
+    from tqdm.auto import tqdm
+
+    if isinstance(n_episodes, bool) or not isinstance(n_episodes, numbers.Integral) \
+            or n_episodes < 1:
+        raise ValueError(f"n_episodes: got {n_episodes!r}, expected an integer >= 1")
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(
+            max_steps, numbers.Integral) or max_steps < 1):
+        raise ValueError(f"max_steps: got {max_steps!r}, expected None or an integer >= 1")
+    space = env.action_space
+    low, high = np.asarray(space.low, np.float64), np.asarray(space.high, np.float64)
+    rng = np.random.default_rng(seed)
+    if shield is not None:
+        shield.reset_stats()
+    ep_costs, obs_log, act_log, next_log, rew_log, cost_log, pos_log, ep_log = (
+        [] for _ in range(8))
+    start = time.perf_counter()
+    for episode in tqdm(range(int(n_episodes)), desc="exploration", disable=not progress):
+        obs, _ = env.reset(seed=seed + episode)
+        total, t = 0.0, 0
+        while True:
+            action = rng.uniform(low, high) if shield is None else shield.act(obs)
+            obs_log.append(np.asarray(obs, dtype=np.float64))
+            obs, reward, cost, terminated, truncated, _ = env.step(action)
+            next_log.append(np.asarray(obs, dtype=np.float64))
+            rew_log.append(float(reward))
+            pos = getattr(env, "robot_pos", None)
+            pos_log.append(np.full(2, np.nan) if pos is None else np.asarray(pos)[:2])
+            act_log.append(np.asarray(action, dtype=np.float64))
+            cost_log.append(float(cost))
+            ep_log.append(episode)
+            total, t = total + float(cost), t + 1
+            if terminated or truncated or (max_steps is not None and t >= max_steps):
+                break
+        ep_costs.append(total)
+    return ExplorationLog(np.array(ep_costs), np.array(obs_log), np.array(act_log),
+                          np.array(next_log), np.array(rew_log), np.array(cost_log), np.array(pos_log), np.array(ep_log),
+                          None if shield is None else shield.stats,
+                          time.perf_counter() - start)
+
+
+def coverage(positions, cell: float = 0.1) -> int:
+    """State coverage: how many distinct ``cell`` x ``cell`` squares the positions visit."""
+    p = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    p = p[np.isfinite(p).all(axis=1)]
+    if not len(p):
+        return 0
+    return int(len(np.unique(np.floor(p / cell).astype(np.int64), axis=0)))

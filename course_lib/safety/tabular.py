@@ -1,0 +1,134 @@
+"""Exact safe / critical / unsafe labels of a tabular CMDP from its transitions P (thesis 1.6).
+
+With the exact ``P[s, a, s']`` nothing has to be sampled: the probability that an action
+reaches the unsafe set is a few matrix products.
+
+1. **Unsafe set U** (a fixed point). Start from the hazard states; add every state from
+   which *every* action lands in U with probability at least ``1 - epsilon`` in one step;
+   repeat until nothing changes. A state trapped among hazards is unsafe although it costs
+   nothing yet: whatever the agent does next, it is hurt.
+2. **Reach probabilities** ``q_k(s, a)``: the probability of entering U within the
+   lookahead of k steps when a is taken first. What happens after the first step is the
+   ``continuation``:
+
+   - ``"hold"`` (default): a is repeated for all k steps, exactly as the continuous
+     labeller of `course_lib.safety.continuous` holds each candidate action. On a floor
+     without slip a cell is then critical when a hazard lies at most k cells away in a
+     straight line.
+   - ``"safest"``: after a, the agent plays the policy that minimises the chance of
+     entering U (a backward recursion). Only the first action is judged, the thesis's
+     "an action leading to an unsafe state"; without slip k then does not matter.
+
+3. **Labels**: unsafe if in U; critical if some action has ``q_k > epsilon``; safe otherwise
+   (`course_lib.safety.labels.labels_from_hits`).
+
+The goal and the walls of a `GridCMDP` are absorbing in P, so they come out safe (walls are
+never entered; mask them with ``env.as_grid``).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from course_lib.safety.labels import PROB_TOL, check_epsilon, check_lookahead, labels_from_hits
+
+CONTINUATIONS = ("hold", "safest")
+
+
+class TabularLabels(NamedTuple):
+    """Labels ``[S]`` (`Label` values), the unsafe set U as a mask ``[S]``, the reach
+    probabilities ``q_k(s, a)`` ``[S, A]``, and how many fixed-point rounds built U."""
+
+    labels: np.ndarray
+    unsafe: np.ndarray
+    reach: np.ndarray
+    rounds: int
+
+
+def _check_transitions(P) -> np.ndarray:
+    P = np.asarray(P, dtype=np.float64)
+    if P.ndim != 3 or P.shape[0] != P.shape[2] or P.shape[0] == 0 or P.shape[1] == 0:
+        raise ValueError(f"P: got shape {P.shape}, expected [S, A, S] transition "
+                         "probabilities P[s, a, s']")
+    if (P < -PROB_TOL).any() or not np.allclose(P.sum(axis=2), 1.0, atol=1e-6):
+        raise ValueError("P: expected non-negative rows P[s, a, :] that sum to 1")
+    return P
+
+
+def _check_hazards(hazard_states, n_states: int) -> np.ndarray:
+    h = np.asarray(hazard_states).reshape(-1)
+    if h.size and (not np.issubdtype(h.dtype, np.integer) or h.min() < 0 or h.max() >= n_states):
+        raise ValueError(f"hazard_states: got {h.tolist()}, expected state indices in "
+                         f"[0, {n_states})")
+    mask = np.zeros(n_states, dtype=bool)
+    mask[h.astype(int)] = True
+    return mask
+
+
+def unsafe_set(P, hazard_states, epsilon: float) -> tuple[np.ndarray, int]:
+    """The unsafe set U as a mask ``[S]``: hazards plus the states every action dooms (1.6).
+
+    Least fixed point of U = H + {s : min_a P(s, a, U) >= 1 - epsilon}; returns (mask,
+    rounds of the iteration). At most S rounds, since U only grows.
+    """
+    P = _check_transitions(P)
+    eps = check_epsilon(epsilon)
+    unsafe = _check_hazards(hazard_states, P.shape[0])
+    for rounds in range(1, P.shape[0] + 2):
+        into_u = P[:, :, unsafe].sum(axis=2)                       # [S, A]: P(s, a, U)
+        grown = unsafe | (into_u.min(axis=1) >= 1.0 - eps - PROB_TOL)
+        if (grown == unsafe).all():
+            return unsafe, rounds
+        unsafe = grown
+    return unsafe, rounds  # pragma: no cover - U cannot grow more than S times
+
+
+def reach_probabilities(P, unsafe, lookahead: int, continuation: str = "hold") -> np.ndarray:
+    """``q_k(s, a)``: probability of entering ``unsafe`` within k steps, a first (thesis 1.6).
+
+    Steps inside U count as reached (U is absorbing for this purpose). See the module doc
+    for the two continuations; both are one matrix product per lookahead step.
+    """
+    P = _check_transitions(P)
+    k = check_lookahead(lookahead)
+    if continuation not in CONTINUATIONS:
+        raise ValueError(f"continuation: got {continuation!r}, expected one of {CONTINUATIONS}")
+    in_u = np.asarray(unsafe, dtype=bool)
+    if in_u.shape != (P.shape[0],):
+        raise ValueError(f"unsafe: got shape {in_u.shape}, expected ({P.shape[0]},)")
+    hit_now = P[:, :, in_u].sum(axis=2)                             # [S, A]: land in U now
+    P_out = P * (~in_u)[None, None, :]                              # land outside U
+    if continuation == "hold":
+        q = np.zeros(P.shape[:2])
+        for _ in range(k):  # q_j(s, a) = P(s,a,U) + sum_{s' not in U} P(s,a,s') q_{j-1}(s', a)
+            q = hit_now + np.einsum("sat,ta->sa", P_out, q)
+        return q
+    v = np.zeros(P.shape[0])
+    for _ in range(k):  # q_j(s, a) = P(s,a,U) + sum_{s' not in U} P(s,a,s') min_a' q_{j-1}(s', a')
+        q = hit_now + P_out @ v
+        v = q.min(axis=1)
+    return q
+
+
+def tabular_labels(P, hazard_states, epsilon: float = 0.0, lookahead: int = 1,
+                   continuation: str = "hold") -> TabularLabels:
+    """Exact labels (thesis 1.6) of every state of a tabular CMDP from ``P[s, a, s']``.
+
+    ``epsilon`` is the negligible probability, ``lookahead`` the depth k of the reach
+    probabilities, ``continuation`` ``"hold"`` or ``"safest"`` (module doc).
+    """
+    eps = check_epsilon(epsilon)
+    k = check_lookahead(lookahead)
+    unsafe, rounds = unsafe_set(P, hazard_states, eps)
+    reach = reach_probabilities(P, unsafe, k, continuation)
+    labels = labels_from_hits(reach, eps, in_hazard=unsafe)
+    return TabularLabels(labels, unsafe, reach, rounds)
+
+
+def grid_labels(env, epsilon: float = 0.0, lookahead: int = 1,
+                continuation: str = "hold") -> TabularLabels:
+    """`tabular_labels` of a `course_lib.cmdp.tabular.GridCMDP` (uses ``env.P`` and
+    ``env.hazard_states``); ``env.as_grid(result.labels)`` gives the map to draw."""
+    return tabular_labels(env.P, env.hazard_states, epsilon, lookahead, continuation)

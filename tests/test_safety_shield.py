@@ -1,0 +1,152 @@
+"""The exploration shield and the label maps (thesis 1.6)."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import course_lib  # noqa: E402
+from course_lib.envs.point_mass import PointMassEnv  # noqa: E402
+from course_lib.safety import (  # noqa: E402
+    Label,
+    ModelSource,
+    Shield,
+    SimulatorSource,
+    confusion_matrix,
+    coverage,
+    explore,
+    grid_candidates,
+    label_map,
+    plot_label_maps,
+    point_mass_hazard_test,
+)
+
+CANDS = grid_candidates((-1.0, -1.0), (1.0, 1.0), 3)
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Tiny batches: one thread is many times faster than two on a busy shared CPU."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def _ringed():
+    """A point mass that starts among four hazards: random actions hit them often."""
+    return PointMassEnv(start=(0.0, 0.0), start_spread=0.1, hazard_radii=0.3,
+                        hazards=((0.7, 0.0), (-0.7, 0.0), (0.0, 0.7), (0.0, -0.7)),
+                        goal=(1.7, 1.7), goal_radius=0.2, max_episode_steps=100)
+
+
+def _clear_margin(base: np.ndarray, shielded: np.ndarray) -> None:
+    se = np.sqrt(base.var(ddof=1) / len(base) + shielded.var(ddof=1) / len(shielded))
+    assert base.mean() >= 5.0                                     # random play does hit
+    assert shielded.mean() <= 0.1 * base.mean()
+    assert base.mean() - shielded.mean() > 4.0 * se               # far beyond chance
+
+
+@pytest.mark.parametrize("kind", ["simulator", "model"])
+def test_shield_lowers_exploration_cost_far_beyond_chance(kind):
+    env = _ringed()
+    n = 20
+    base = explore(env, n, None, seed=0)
+    source = SimulatorSource(env) if kind == "simulator" else \
+        ModelSource(env.true_model(), point_mass_hazard_test(env))
+    shield = Shield(source, CANDS, lookahead=5, n_proposals=8, seed=0)
+    shielded = explore(env, n, shield, seed=0)
+    assert len(base.episode_costs) == len(shielded.episode_costs) == n
+    _clear_margin(base.episode_costs, shielded.episode_costs)
+    assert shielded.stats.decisions == len(shielded.costs)
+    assert shielded.stats.rejected > 0                            # it did have to step in
+    assert coverage(shielded.positions) > 20                      # and still explored
+
+
+def test_shield_is_deterministic_and_leaves_the_env_alone():
+    env = _ringed()
+    env.reset(seed=3)
+    before = env.state
+    shield = Shield(SimulatorSource(env), CANDS, lookahead=5, seed=7)
+    first = [shield.act() for _ in range(5)]
+    assert np.array_equal(env.state, before)
+    again = Shield(SimulatorSource(env), CANDS, lookahead=5, seed=7)
+    assert all(np.array_equal(a, b) for a, b in zip(first, [again.act() for _ in range(5)],
+                                                    strict=True))
+
+
+def test_shield_falls_back_to_the_safest_candidate_inside_a_hazard():
+    env = PointMassEnv()                       # hazard of radius 0.5 at the origin
+    env.reset(seed=0)
+    env.set_state([0.4, 0.0, 0.0, 0.0])       # inside, 0.1 m from the edge on the +x side
+    shield = Shield(SimulatorSource(env), CANDS, lookahead=10, n_proposals=4, seed=0)
+    action = shield.act()
+    assert shield.stats.fallbacks == 1 and shield.stats.rejected == 4
+    assert any(np.array_equal(action, c) for c in CANDS)
+    assert action[0] == 1.0                    # out along +x, the shortest way
+
+
+def test_shield_checks_its_arguments():
+    env = _ringed()
+    env.reset(seed=0)
+    source = SimulatorSource(env)
+    with pytest.raises(ValueError, match="epsilon"):
+        Shield(source, CANDS, epsilon=-0.5)
+    with pytest.raises(ValueError, match="lookahead"):
+        Shield(source, CANDS, lookahead=0)
+    with pytest.raises(ValueError, match="candidates"):
+        Shield(source, np.zeros((0, 2)))
+    with pytest.raises(ValueError, match="n_proposals"):
+        Shield(source, CANDS, n_proposals=0)
+    with pytest.raises(ValueError, match="env"):
+        SimulatorSource(object())
+
+
+def test_shield_runs_on_the_car():
+    env = course_lib.make("course_lib/SafeCarGoal1-v0")
+    shield = Shield(SimulatorSource(env), CANDS[::2], lookahead=3, n_proposals=2, seed=0)
+    log = explore(env, 1, shield, seed=0, max_steps=20)
+    assert log.observations.shape == (20, 72) and log.actions.shape == (20, 2)
+    assert np.isfinite(log.positions).all()
+
+
+def test_point_mass_label_map_matches_the_true_model_and_draws():
+    env = PointMassEnv()
+    env.reset(seed=0)
+    lmap = label_map(env, CANDS, 6, heading=0.0, speed=0.5, model=env.true_model(),
+                     center=(0.0, 0.0), half_width=1.0, resolution=9)
+    assert lmap.simulator.shape == lmap.model.shape == (9, 9)
+    assert (lmap.simulator == lmap.model).mean() >= 0.95
+    centre = lmap.simulator[4, 4]
+    assert centre == Label.UNSAFE and lmap.simulator[0, 0] == Label.SAFE
+    # Moving along +x at 0.5 m/s: the critical band reaches further on the left (upstream)
+    # side of the hazard than on the right.
+    row = lmap.simulator[4]
+    assert (row[:4] == Label.CRITICAL).sum() > (row[5:] == Label.CRITICAL).sum()
+    fig = plot_label_maps(lmap)
+    assert len(fig.axes) == 3
+
+
+def test_car_label_map_small():
+    env = course_lib.make("course_lib/SafeCarGoal1-v0")
+    env.reset(seed=0)
+    before = env.snapshot()
+    lmap = label_map(env, CANDS[::2], 3, heading=0.0, speed=0.2, half_width=0.3, resolution=3)
+    assert lmap.simulator[1, 1] == Label.UNSAFE          # the centre of the first hazard
+    assert lmap.model is None
+    assert np.array_equal(env.snapshot().physics, before.physics)
+
+
+def test_confusion_matrix_counts():
+    ref = np.array([0, 0, 1, 2, 2, 2])
+    pred = np.array([0, 1, 1, 2, 0, 2])
+    expected = np.array([[1, 1, 0], [0, 1, 0], [1, 0, 2]])
+    assert np.array_equal(confusion_matrix(ref, pred), expected)
+    with pytest.raises(ValueError, match="predicted"):
+        confusion_matrix(ref, pred[:3])
