@@ -1,0 +1,308 @@
+"""Training the dynamics model and measuring it (thesis 2.5, 3.3 and the curves of 3.5).
+
+`fit` is supervised learning as section 3.3 runs it: split the data 80/20, standardise with
+statistics of the training part, minimise the loss over mini-batches for a number of
+epochs, and record train and test loss after every epoch (Figures 23-26).
+`multi_step_error` shows how one-step errors compound over an open-loop horizon (the
+"inaccurate model" problem of section 2.1).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from course_lib.config import check_positive
+from course_lib.models.data import ReplayBuffer, Transitions, split_indices
+
+EVAL_CHUNK = 8192
+
+
+@dataclass
+class LearningCurve:
+    """Per-epoch losses of one `fit` (standardised units, the quantity minimised) and test
+    RMSE in raw units; ``baseline_rmse_state`` is the "no change" predictor s' = s on the
+    test split. Cost precision / recall use the threshold 0.5 (0.0 when undefined)."""
+
+    epochs: list[int] = field(default_factory=list)
+    train_loss: list[float] = field(default_factory=list)
+    train_state: list[float] = field(default_factory=list)
+    train_reward: list[float] = field(default_factory=list)
+    train_cost: list[float] = field(default_factory=list)
+    test_loss: list[float] = field(default_factory=list)
+    test_state: list[float] = field(default_factory=list)
+    test_reward: list[float] = field(default_factory=list)
+    test_cost: list[float] = field(default_factory=list)
+    test_rmse_state: list[float] = field(default_factory=list)
+    test_rmse_reward: list[float] = field(default_factory=list)
+    test_rmse_cost: list[float] = field(default_factory=list)
+    cost_precision: list[float] = field(default_factory=list)
+    cost_recall: list[float] = field(default_factory=list)
+    baseline_rmse_state: float = float("nan")
+    n_train: int = 0
+    n_test: int = 0
+    n_unsafe_test: int = 0
+    train_s: float = 0.0
+    eval_s: float = 0.0
+
+    @property
+    def samples_per_s(self) -> float:
+        """Training throughput (samples through forward + backward + step per second)."""
+        return self.n_train * len(self.epochs) / self.train_s if self.train_s > 0 else 0.0
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict (lists of floats), e.g. for a run folder's curves file."""
+        return {**dataclasses.asdict(self), "samples_per_s": self.samples_per_s}
+
+    def last(self) -> dict:
+        """The final epoch's numbers, one value per key."""
+        return {k: v[-1] for k, v in dataclasses.asdict(self).items()
+                if isinstance(v, list) and v}
+
+
+def as_transitions(data) -> Transitions:
+    """A `ReplayBuffer`, `Transitions`, dict or tuple (s, a, s', r, c) -> `Transitions`."""
+    if isinstance(data, ReplayBuffer):
+        return data.arrays()
+    if isinstance(data, Transitions):
+        return data
+    if isinstance(data, dict):
+        data = tuple(data[k] for k in ("states", "actions", "next_states", "rewards", "costs"))
+    if isinstance(data, (tuple, list)) and len(data) >= 5:
+        s, a, s1, r, c = (np.asarray(x, dtype=np.float32) for x in data[:5])
+        n = len(r)
+        return Transitions(s, a, s1, r.reshape(-1), c.reshape(-1), np.zeros(n, bool),
+                           np.zeros(n, np.int64), np.zeros(n, np.int64))
+    raise ValueError(f"data: got {type(data).__name__}, expected a ReplayBuffer, Transitions, "
+                     "a dict or a tuple (states, actions, next_states, rewards, costs)")
+
+
+def _check_data(model, t: Transitions) -> None:
+    n = len(t.rewards)
+    shapes = {"states": (n, model.state_dim), "actions": (n, model.action_dim),
+              "next_states": (n, model.state_dim), "costs": (n,)}
+    for name, shape in shapes.items():
+        arr = getattr(t, name)
+        if arr.shape != shape:
+            raise ValueError(f"{name}: got shape {arr.shape}, expected {shape}")
+    for name in ("states", "actions", "next_states", "rewards", "costs"):
+        if not np.isfinite(getattr(t, name)).all():
+            raise ValueError(f"{name}: contains NaN or inf; expected finite numbers")
+
+
+def _elementwise_loss(model, pred: torch.Tensor, target: torch.Tensor, pos_weight) -> torch.Tensor:
+    """Loss per sample and output column (eqs. 16, 17, 19; BCE for a classifier cost)."""
+    c = model.config
+    if c.loss == "mse":
+        elem = (pred - target).square()
+    elif c.loss == "mae":
+        elem = (pred - target).abs()
+    else:
+        elem = F.huber_loss(pred, target, reduction="none", delta=c.huber_delta)
+    if model.classifier:
+        bce = F.binary_cross_entropy_with_logits(pred[..., -1], target[..., -1],
+                                                 pos_weight=pos_weight, reduction="none")
+        elem = torch.cat([elem[..., :-1], bce.unsqueeze(-1)], dim=-1)
+    return elem
+
+
+def _make_optimizer(model):
+    c, params = model.config, model.net.parameters()
+    if c.optimizer == "adam":
+        return torch.optim.Adam(params, lr=c.lr, weight_decay=c.weight_decay)
+    if c.optimizer == "sgd":
+        return torch.optim.SGD(params, lr=c.lr, momentum=c.momentum, weight_decay=c.weight_decay)
+    return torch.optim.RMSprop(params, lr=c.lr, weight_decay=c.weight_decay)
+
+
+def _parts(col_loss: np.ndarray, s: int) -> tuple[float, float, float, float]:
+    """Per-column mean loss -> (total, state, reward, cost)."""
+    return (float(col_loss.mean()), float(col_loss[:s].mean()), float(col_loss[s]),
+            float(col_loss[s + 1]))
+
+
+def fit(model, data, epochs: int | None = None, warm_start: bool = True, progress: bool = True,
+        seed: int | None = None) -> LearningCurve:
+    """Train ``model`` (a `DynamicsModel`) on ``data`` and return its `LearningCurve`.
+
+    Inputs are (s, a), targets (s' - s, r, c) (eq. 5), both standardised with scikit-learn
+    statistics of the training split. Each epoch visits the training rows in a fresh
+    random order, in contiguous mini-batches sliced from one permuted tensor. Ensemble
+    members each see their own bootstrap resample (their [E, B] rows gathered per batch).
+    Same seed, same data -> same weights, split and curve.
+    """
+    from tqdm.auto import tqdm
+
+    cfg = model.config
+    epochs = cfg.epochs if epochs is None else epochs
+    check_positive("epochs", epochs, integer=True)
+    t = as_transitions(data)
+    _check_data(model, t)
+    seed = cfg.seed if seed is None else seed
+    train_idx, test_idx = split_indices(len(t.rewards), cfg.test_fraction, seed)
+    s_dim, device = model.state_dim, model.device
+
+    x = np.concatenate([t.states, t.actions], axis=1).astype(np.float32)
+    cost_target = (t.costs > 0).astype(np.float32) if model.classifier else t.costs
+    y = np.concatenate([t.next_states - t.states, t.rewards[:, None], cost_target[:, None]],
+                       axis=1).astype(np.float32)
+    model.input_scaler.fit(x[train_idx])
+    model.target_scaler.fit(y[train_idx])
+    if model.classifier:  # the cost column stays a 0/1 label for the cross-entropy
+        model.target_scaler.set_identity(-1)
+    if not warm_start:
+        model.reset_parameters()
+
+    def prepared(idx):
+        xs = model.input_scaler.transform(torch.from_numpy(x[idx]).to(device))
+        return xs, model.target_scaler.transform(torch.from_numpy(y[idx]).to(device))
+
+    x_train, y_train = prepared(train_idx)
+    x_test, y_test = prepared(test_idx)
+    unsafe_test = torch.from_numpy(t.costs[test_idx] > 0).to(device)
+    pos_weight = None
+    if model.classifier:
+        n_pos = float((t.costs[train_idx] > 0).sum())
+        w = cfg.cost_pos_weight or (max(len(train_idx) - n_pos, 1.0) / max(n_pos, 1.0))
+        pos_weight = torch.tensor(w, device=device)
+
+    gen = torch.Generator().manual_seed(seed * 1_000_003 + model.n_fits)
+    model.n_fits += 1
+    n, e_members, batch = len(train_idx), model.n_members, cfg.batch_size
+    if e_members > 1:
+        boot = (torch.randint(n, (e_members, n), generator=gen) if cfg.bootstrap
+                else torch.arange(n).expand(e_members, n))
+    optimizer = _make_optimizer(model)
+    curve = LearningCurve(n_train=n, n_test=len(test_idx), n_unsafe_test=int(unsafe_test.sum()))
+    curve.baseline_rmse_state = float(np.sqrt(np.mean(
+        (t.next_states[test_idx] - t.states[test_idx]).astype(np.float64) ** 2)))
+
+    bar = tqdm(range(epochs), desc="fit", disable=not progress, leave=False)
+    for epoch in bar:
+        start = time.perf_counter()
+        model.net.train()
+        if e_members == 1:
+            perm = torch.randperm(n, generator=gen).to(device)
+        else:  # each member's bootstrap rows, each in its own random order: [E, n]
+            order = torch.argsort(torch.rand(e_members, n, generator=gen), dim=1)
+            perm = boot.gather(1, order).to(device)
+        if e_members == 1:  # one gather per epoch, then contiguous slices (views)
+            xp, yp = x_train[perm], y_train[perm]
+        col_sum = torch.zeros(y_train.shape[1], device=device, dtype=torch.float64)
+        for b in range(0, n, batch):
+            if e_members == 1:
+                xb, yb = xp[b:b + batch], yp[b:b + batch]
+            else:  # [E, B] rows per batch: an E-fold copy of the data is never made
+                rows = perm[:, b:b + batch]
+                xb, yb = x_train[rows], y_train[rows]
+            elem = _elementwise_loss(model, model.net(xb), yb, pos_weight)
+            # an ensemble's loss is the sum of its members' mean losses
+            loss = elem.mean() if e_members == 1 else elem.mean(dim=(1, 2)).sum()
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            col_sum += elem.detach().reshape(-1, elem.shape[-1]).sum(0)
+        train_cols = (col_sum / (n * e_members)).cpu().numpy()
+        mid = time.perf_counter()
+        test = evaluate(model, x_test, y_test, unsafe_test, pos_weight)
+        curve.train_s += mid - start
+        curve.eval_s += time.perf_counter() - mid
+        _record(curve, epoch + 1, _parts(train_cols, s_dim), test)
+        bar.set_postfix(train=f"{curve.train_loss[-1]:.4f}", test=f"{curve.test_loss[-1]:.4f}")
+    bar.close()
+    model.net.eval()
+    return curve
+
+
+def _record(curve: LearningCurve, epoch: int, train: tuple, test: dict) -> None:
+    curve.epochs.append(epoch)
+    for name, value in zip(("loss", "state", "reward", "cost"), train, strict=True):
+        getattr(curve, f"train_{name}").append(value)
+    for name, value in test.items():
+        getattr(curve, name).append(value)
+
+
+@torch.no_grad()
+def evaluate(model, x_z: torch.Tensor, y_z: torch.Tensor, unsafe: torch.Tensor,
+             pos_weight=None) -> dict:
+    """Test losses (standardised), RMSE in raw units and cost precision / recall.
+
+    ``x_z``, ``y_z`` are standardised inputs and targets; for an ensemble the loss is the
+    members' mean and the RMSE is that of the members' mean prediction.
+    """
+    model.net.eval()
+    s = model.state_dim
+    col_loss = torch.zeros(y_z.shape[1], dtype=torch.float64, device=y_z.device)
+    sq_err = torch.zeros(y_z.shape[1], dtype=torch.float64, device=y_z.device)
+    predicted_unsafe = []
+    for i in range(0, len(x_z), EVAL_CHUNK):
+        xb, yb = x_z[i:i + EVAL_CHUNK], y_z[i:i + EVAL_CHUNK]
+        out = model.net(xb)
+        elem = _elementwise_loss(model, out, yb.expand_as(out), pos_weight)
+        col_loss += elem.reshape(-1, elem.shape[-1]).sum(0) / model.n_members
+        mean_out = out.mean(0) if model.n_members > 1 else out
+        raw_err = (mean_out - yb) * model.target_scaler.inverse_scale
+        cost = model.target_scaler.inverse(mean_out)[:, -1]
+        if model.classifier:
+            prob = torch.sigmoid(out[..., -1])
+            cost = prob.mean(0) if model.n_members > 1 else prob
+            raw_err[:, -1] = cost - yb[:, -1]
+        sq_err += raw_err.double().square().sum(0)
+        predicted_unsafe.append(cost >= 0.5)
+    n = max(len(x_z), 1)
+    total, state, reward, cost_loss = _parts((col_loss / n).cpu().numpy(), s)
+    rmse = (sq_err / n).cpu().numpy()
+    pred = torch.cat(predicted_unsafe) if predicted_unsafe else unsafe
+    tp = int((pred & unsafe).sum())
+    precision = tp / int(pred.sum()) if int(pred.sum()) else 0.0
+    recall = tp / int(unsafe.sum()) if int(unsafe.sum()) else 0.0
+    return {"test_loss": total, "test_state": state, "test_reward": reward,
+            "test_cost": cost_loss, "test_rmse_state": math.sqrt(rmse[:s].mean()),
+            "test_rmse_reward": math.sqrt(rmse[s]), "test_rmse_cost": math.sqrt(rmse[s + 1]),
+            "cost_precision": precision, "cost_recall": recall}
+
+
+@torch.no_grad()
+def multi_step_error(model, data, horizon: int = 10, n_starts: int = 256, seed: int = 0,
+                     per_dim: bool = False) -> np.ndarray:
+    """Open-loop prediction error over ``horizon`` steps along real trajectories (2.1).
+
+    From ``n_starts`` random states s_t of the data, the model is rolled forward with the
+    actions that were really taken, feeding its own predictions back in, and compared with
+    the real s_{t+k}. Returns the RMSE in raw units for k = 1..H, ``[H]`` (``[H, S]`` with
+    ``per_dim``). Only windows inside one episode are used (needs episode ids, so pass a
+    `ReplayBuffer` or `Transitions`). Ensemble members each roll out their own trajectory.
+    """
+    check_positive("horizon", horizon, integer=True)
+    check_positive("n_starts", n_starts, integer=True)
+    t = as_transitions(data)
+    _check_data(model, t)
+    T = len(t.rewards)
+    if T < horizon:
+        raise ValueError(f"horizon: got {horizon}, longer than the data ({T} transitions)")
+    last = np.arange(T - horizon + 1) + horizon - 1
+    valid = np.flatnonzero(t.episodes[: T - horizon + 1] == t.episodes[last])
+    if len(valid) == 0:
+        raise ValueError(f"horizon: got {horizon}, but no episode in the data is that long")
+    rng = np.random.default_rng(seed)
+    starts = rng.choice(valid, size=min(n_starts, len(valid)), replace=False)
+    follow = (starts[:, None] + np.arange(horizon - 1)).reshape(-1)
+    if not np.allclose(t.next_states[follow], t.states[follow + 1], atol=1e-5):
+        raise ValueError("data: rows of one episode are not consecutive steps (s'_t != s_{t+1}); "
+                         "multi_step_error needs whole trajectories as a ReplayBuffer stores them")
+    dev = model.device
+    state = torch.from_numpy(t.states[starts]).to(dev)
+    errors = np.zeros((horizon, model.state_dim))
+    for k in range(horizon):
+        action = torch.from_numpy(t.actions[starts + k]).to(dev)
+        state = model.predict(state, action).next_states
+        truth = torch.from_numpy(t.next_states[starts + k]).to(dev)
+        sq = (state - truth).double().square()
+        errors[k] = sq.reshape(-1, model.state_dim).mean(0).cpu().numpy()
+    return np.sqrt(errors) if per_dim else np.sqrt(errors.mean(1))
