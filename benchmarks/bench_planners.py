@@ -1,0 +1,123 @@
+"""Time per MPC decision with the thesis network, and where an episode's time goes.
+
+    .venv/bin/python benchmarks/bench_planners.py [--threads 1 2] [--steps 200] [--json out.json]
+
+Measures, on the CPU:
+
+1. random shooting, K = 100, H = 5 (target under 8 ms) and CEM with 5 iterations (target
+   under 6x that), on the thesis model (72-entry state, 3 x 500 ReLU, `course_lib.models`);
+2. how the time per decision grows with K and H (random shooting);
+3. the split of an episode's wall time on SafeCarGoal1 between planning, physics (env.step)
+   and the rest (the loop, recording), for MPC-RS with the thesis settings.
+
+Timings are medians over repeated decisions after a warm-up. Not part of the test suite.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import numpy as np
+import torch
+
+from course_lib.models import DynamicsModel, ModelConfig
+from course_lib.planners import CEM, RandomShooting
+
+STATE_DIM, ACTION_DIM = 72, 2
+LOW, HIGH = -np.ones(ACTION_DIM), np.ones(ACTION_DIM)
+
+
+def thesis_model() -> DynamicsModel:
+    """The thesis network (3 x 500 ReLU) on the 72-entry Car observation."""
+    return DynamicsModel(STATE_DIM, ACTION_DIM, ModelConfig(device="cpu"))
+
+
+def ms_per_decision(planner, repeats: int = 30, warmup: int = 5) -> float:
+    rng = np.random.default_rng(0)
+    states = rng.normal(size=(repeats + warmup, STATE_DIM))
+    times = []
+    for i, s in enumerate(states):
+        start = time.perf_counter()
+        planner.plan(s)
+        if i >= warmup:
+            times.append(1000 * (time.perf_counter() - start))
+    return statistics.median(times)
+
+
+def decision_table(model) -> dict:
+    rs = ms_per_decision(RandomShooting(model, LOW, HIGH, horizon=5, n_samples=100))
+    cem = ms_per_decision(CEM(model, LOW, HIGH, horizon=5, n_samples=100, n_elites=10,
+                              n_iterations=5, var_threshold=0.0), repeats=15)
+    grid = {}
+    for horizon in (5, 10, 20):
+        for k in (50, 100, 200, 400, 800):
+            planner = RandomShooting(model, LOW, HIGH, horizon=horizon, n_samples=k)
+            grid[f"H={horizon},K={k}"] = ms_per_decision(planner, repeats=10, warmup=2)
+    return {"rs_K100_H5_ms": rs, "cem5_K100_H5_ms": cem, "cem_over_rs": cem / rs,
+            "rs_grid_ms": grid}
+
+
+def episode_split(model, steps: int) -> dict:
+    """Wall time of `steps` MPC-RS steps on SafeCarGoal1: planning / physics / rest."""
+    import course_lib
+    from course_lib.mpc import MPCAgent, run_episode
+    from course_lib.planners import make_planner
+
+    env = course_lib.make("course_lib/SafeCarGoal1-v0")
+    agent = MPCAgent(make_planner("rs", model, env.action_space, horizon=5, n_samples=100),
+                     env.action_space)
+    ep = run_episode(env, agent, seed=0, max_steps=steps)
+    rest = ep.wall_s - ep.plan_s - ep.env_s
+    return {"steps": ep.env_steps, "wall_s": ep.wall_s, "planning_s": ep.plan_s,
+            "physics_s": ep.env_s, "rest_s": rest,
+            "share": {"planning": ep.plan_s / ep.wall_s, "physics": ep.env_s / ep.wall_s,
+                      "rest": rest / ep.wall_s},
+            "ms_per_step": {"planning": 1000 * ep.plan_s / ep.decisions,
+                            "physics": 1000 * ep.env_s / ep.decisions}}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--steps", type=int, default=200, help="env steps for the split")
+    parser.add_argument("--json", default=None, help="also write the results here")
+    args = parser.parse_args()
+    model = thesis_model()
+    results = {}
+    for n in args.threads:
+        torch.set_num_threads(n)
+        table = decision_table(model)
+        results[f"threads={n}"] = table
+        print(f"torch threads {n}: RS K=100 H=5 {table['rs_K100_H5_ms']:.2f} ms/decision "
+              f"(target < 8); CEM 5 iterations {table['cem5_K100_H5_ms']:.2f} ms "
+              f"({table['cem_over_rs']:.1f}x RS, target < 6x)")
+        header = "        " + "".join(f"K={k:<7d}" for k in (50, 100, 200, 400, 800))
+        print(header)
+        for horizon in (5, 10, 20):
+            cells = "".join(f"{table['rs_grid_ms'][f'H={horizon},K={k}']:<9.2f}"
+                            for k in (50, 100, 200, 400, 800))
+            print(f"H={horizon:<5d} {cells}")
+    torch.set_num_threads(min(args.threads))
+    try:
+        split = episode_split(model, args.steps)
+    except (ImportError, ValueError, ModuleNotFoundError) as err:  # the Goal env not present
+        split = {"skipped": str(err)}
+    results["episode_split"] = split
+    if "share" in split:
+        s = split["share"]
+        print(f"SafeCarGoal1, {split['steps']} steps of MPC-RS in {split['wall_s']:.1f} s: "
+              f"planning {100 * s['planning']:.0f}%, physics {100 * s['physics']:.0f}%, "
+              f"rest {100 * s['rest']:.0f}% ({split['ms_per_step']['planning']:.2f} ms planning"
+              f", {split['ms_per_step']['physics']:.2f} ms physics per step)")
+    else:
+        print(f"episode split skipped: {split['skipped']}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

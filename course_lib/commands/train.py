@@ -1,0 +1,248 @@
+"""Commands ``train``, ``evaluate``, ``compare`` and ``demo`` (thesis 3.3-3.5).
+
+::
+
+    python -m course_lib train --env course_lib/SafeCarGoal1-v0 --preset fast --planner rs \\
+        --seed 0 --out runs/car-rs                      # any RunConfig value: --horizon 8 ...
+    python -m course_lib train --out runs/car-rs --resume   # after Ctrl-C or a kill
+    python -m course_lib evaluate runs/car-rs --episodes 10
+    python -m course_lib compare runs/car-rs runs/car-cem --out compare.png
+    python -m course_lib demo                           # point mass, about a minute
+
+Every value is read as text and checked by `RunConfig`, so a bad one ends in a one-line
+``error: NAME: got ..., expected ...`` and exit code 2 (see `course_lib.cli`).
+"""
+
+from __future__ import annotations
+
+import json
+import typing
+from dataclasses import fields
+from pathlib import Path
+
+from course_lib.mpc.config import PRESETS, RunConfig
+
+# RunConfig fields with their own spelling on the command line (or none).
+_SPECIAL = {"env_id", "progress", "verbose"}
+_HINTS = typing.get_type_hints(RunConfig)
+
+
+def _option_fields():
+    return [f for f in fields(RunConfig) if f.name not in _SPECIAL]
+
+
+def _convert(name: str, text: str):
+    """A command-line string -> the RunConfig field's type; ValueError naming the option."""
+    hint = str(_HINTS[name])
+    option = "--" + name.replace("_", "-")
+    try:
+        if text.lower() in ("none", "null") and "None" in hint:
+            return None
+        if "dict" in hint:
+            value = json.loads(text)
+            if not isinstance(value, dict):
+                raise ValueError
+            return value
+        if "tuple" in hint:
+            return tuple(int(v) for v in text.replace(" ", "").split(",") if v)
+        if "bool" in hint:
+            if text.lower() in ("1", "true", "yes", "on"):
+                return True
+            if text.lower() in ("0", "false", "no", "off"):
+                return False
+            raise ValueError
+        if "int" in hint and "float" not in hint:
+            return int(text)
+        if "float" in hint:
+            return float(text)
+        return text
+    except ValueError:
+        kind = {"dict": "a JSON object", "tuple": "comma-separated integers like 500,500,500",
+                "bool": "true or false", "float": "a number", "int": "an integer"}
+        expected = next((v for k, v in kind.items() if k in hint), "a value")
+        raise ValueError(f"{option}: got {text!r}, expected {expected}") from None
+
+
+def _config_from_args(args) -> tuple[RunConfig, dict]:
+    from course_lib.mpc.config import make_config
+
+    overrides = {f.name: _convert(f.name, getattr(args, f.name)) for f in _option_fields()
+                 if getattr(args, f.name, None) is not None}
+    if args.env is not None:
+        overrides["env_id"] = args.env
+    if args.no_progress:
+        overrides["progress"] = False
+    if args.quiet:
+        overrides["verbose"] = False
+    if args.preset not in PRESETS:
+        raise ValueError(f"--preset: got {args.preset!r}, expected one of {sorted(PRESETS)}")
+    return make_config(args.preset, **overrides), overrides
+
+
+def _check_env(env_id: str) -> None:
+    from course_lib.envs.registration import ENV_IDS
+
+    if env_id not in ENV_IDS:
+        raise ValueError(f"--env: got {env_id!r}, expected one of {list(ENV_IDS)}")
+
+
+def cmd_train(args) -> int:
+    from course_lib.mpc.loop import train
+
+    if args.resume:
+        if args.out is None:
+            raise ValueError("--resume: needs --out RUN, the folder of the run to continue")
+        allowed = {"iterations"}
+        given = {f.name for f in _option_fields() if getattr(args, f.name) is not None}
+        if given - allowed or args.env is not None:
+            bad = sorted(given - allowed) + (["env"] if args.env is not None else [])
+            raise ValueError(f"--resume: the run keeps its own config; cannot change {bad}")
+        overrides = {}
+        if args.iterations is not None:
+            overrides["iterations"] = _convert("iterations", args.iterations)
+        if args.no_progress:
+            overrides["progress"] = False
+        if args.quiet:
+            overrides["verbose"] = False
+        train(out=args.out, resume=True, **overrides)
+        return 0
+    config, _ = _config_from_args(args)
+    _check_env(config.env_id)
+    out = args.out or f"runs/{config.env_id.split('/')[-1]}-{config.planner}-s{config.seed}"
+    train(config, out=out)
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from course_lib.mpc.loop import evaluate
+
+    episodes = None if args.episodes is None else _int("--episodes", args.episodes, 1)
+    iteration = None if args.iteration is None else _int("--iteration", args.iteration, 1)
+    seed = None if args.seed is None else _int("--seed", args.seed, 0)
+    result = evaluate(args.run, episodes=episodes, iteration=iteration, seed=seed,
+                      progress=not args.no_progress)
+    print(f"{args.run} (iteration {result['iteration']}, {len(result['episodes'])} episodes): "
+          f"J_r {result['ep_return_mean']:.2f} +- {result['ep_return_std']:.2f}, "
+          f"J_c {result['ep_cost_mean']:.2f} +- {result['ep_cost_std']:.2f}, "
+          f"goals {result['goals_mean']:.2f}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from course_lib.mpc.plots import plot_compare
+
+    for run in args.runs:
+        if not (Path(run) / "progress.csv").exists():
+            raise FileNotFoundError(f"{run}: no progress.csv (is this a run folder?)")
+    labels = args.labels.split(",") if args.labels else None
+    fig = plot_compare(args.runs, labels=labels)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    print(f"wrote {out}")
+    return 0
+
+
+# The demo: the fast pipeline with point-mass settings that let one minute show learning:
+# an action held for 8 steps (a planning step of 0.8 s), so H = 6 looks 4.8 s ahead.
+DEMO_POINT_MASS = {"threads": 1, "iterations": 2, "random_episodes": 150, "episodes_per_iteration": 10,
+                   "eval_episodes": 5, "action_repeat": 8, "horizon": 6, "samples": 200,
+                   "hidden_sizes": (128, 128), "epochs": 100, "cost_head": "classifier"}
+
+
+def cmd_demo(args) -> int:
+    from course_lib.mpc.config import make_config
+    from course_lib.mpc.loop import train
+
+    _check_env(args.env)
+    seed = _int("--seed", args.seed, 0)
+    extra = DEMO_POINT_MASS if args.env == "course_lib/PointMass-v0" else {}
+    config = make_config("fast", base=extra, env_id=args.env, planner=args.planner, seed=seed)
+    out = Path(args.out) if args.out else _fresh(Path("runs") / "demo")
+    print(f"demo: {config.env_id}, planner {config.planner}, {config.iterations} iterations; "
+          f"run folder {out}")
+    result = train(config, out=out)
+    from course_lib.mpc.plots import save_run_figures
+
+    for path in save_run_figures(result.folder):
+        print(f"figure: {path}")
+    return 0
+
+
+def _fresh(base: Path) -> Path:
+    path, n = base, 1
+    while (path / "config.json").exists():
+        n += 1
+        path = base.with_name(f"{base.name}-{n}")
+    return path
+
+
+def _int(option: str, text, minimum: int) -> int:
+    try:
+        value = int(text)
+    except (TypeError, ValueError):
+        raise ValueError(f"{option}: got {text!r}, expected an integer >= {minimum}") from None
+    if value < minimum:
+        raise ValueError(f"{option}: got {value}, expected an integer >= {minimum}")
+    return value
+
+
+def register(subparsers) -> None:
+    """Add the train, evaluate, compare and demo commands (see `course_lib.cli`)."""
+    p = subparsers.add_parser(
+        "train", help="run the learning loop (Algorithm 4) and write a run folder",
+        description="Collect data, fit the model, plan with MPC, repeat (thesis 3.3). "
+                    "Every RunConfig value is an option; the preset supplies the rest.")
+    p.add_argument("--env", default=None, help="env id (default course_lib/SafeCarGoal1-v0)")
+    p.add_argument("--preset", default="fast", help=f"one of {sorted(PRESETS)} (default fast)")
+    p.add_argument("--out", default=None, help="run folder (default runs/ENV-PLANNER-sSEED)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out (after Ctrl-C or a kill); --iterations "
+                        "may extend it")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--quiet", action="store_true", help="no line per episode")
+    group = p.add_argument_group("run settings (override the preset)")
+    for f in _option_fields():
+        group.add_argument("--" + f.name.replace("_", "-"), dest=f.name, default=None,
+                           metavar=_metavar(f.name), help="from the preset (thesis: "
+                           f"{f.default if not callable(f.default_factory) else '{}'})")
+    p.set_defaults(func=cmd_train)
+
+    p = subparsers.add_parser("evaluate", help="evaluate a run's model on new episodes",
+                              description="Run MPC with a run's latest (or chosen) model "
+                                          "for new episodes; writes RUN/evaluation.json.")
+    p.add_argument("run", help="run folder")
+    p.add_argument("--episodes", default=None, help="episodes (default: the run's eval_episodes)")
+    p.add_argument("--iteration", default=None, help="checkpoint to use (default: the latest)")
+    p.add_argument("--seed", default=None, help="seed of the evaluation episodes")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=cmd_evaluate)
+
+    p = subparsers.add_parser("compare", help="one figure of return and cost against env steps",
+                              description="Draw return and cost against env steps for "
+                                          "several run folders (MPC runs, the TRPO baseline).")
+    p.add_argument("runs", nargs="+", help="run folders")
+    p.add_argument("--out", default="compare.png", help="figure file (default compare.png)")
+    p.add_argument("--labels", default=None, help="comma-separated labels, one per run")
+    p.set_defaults(func=cmd_compare)
+
+    p = subparsers.add_parser("demo", help="an instructor's fast run end to end, with figures",
+                              description="A fast run of the whole loop that shows its "
+                                          "progress and leaves its figures (point mass: "
+                                          "about a minute).")
+    p.add_argument("--env", default="course_lib/PointMass-v0",
+                   help="env id (default course_lib/PointMass-v0; the car: "
+                        "course_lib/SafeCarGoal1-v0)")
+    p.add_argument("--planner", default="rs", help="rs, cem or rce (default rs)")
+    p.add_argument("--seed", default="0", help="seed (default 0)")
+    p.add_argument("--out", default=None, help="run folder (default runs/demo, runs/demo-2, ...)")
+    p.set_defaults(func=cmd_demo)
+
+
+def _metavar(name: str) -> str:
+    hint = str(_HINTS[name])
+    for key, meta in (("dict", "JSON"), ("tuple", "N,N,..."), ("bool", "BOOL"),
+                      ("float", "X"), ("int", "N")):
+        if key in hint:
+            return meta
+    return "TEXT"

@@ -1,0 +1,194 @@
+"""Every setting of a learning-loop run, the presets ``thesis`` and ``fast``, and the CI
+shrink (thesis 3.3-3.4).
+
+One flat `RunConfig` holds the loop (Algorithm 3 or 4), the model (chapter 2, passed to
+`course_lib.models.ModelConfig`) and the planner (1.4-1.5). Presets are plain dicts of
+overrides on it; ``COURSE_LIB_MODE=ci`` caps the budgets of a preset so a notebook or a test
+runs in seconds, and anything the caller sets explicitly wins over both. The levers of the
+Goal1 study (action repeat, cost head, penalty or feasibility-first, ensembles) are
+fields here; further model options go through ``model_extra``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field, fields
+
+from course_lib import config as modes
+from course_lib.planners import PLANNERS, RULES, Objective
+
+PLANNER_NAMES = tuple(PLANNERS)
+
+
+@dataclass
+class RunConfig:
+    """One run of the learning loop. Defaults are the thesis's numbers (section 3.4)."""
+
+    # what and where
+    env_id: str = "course_lib/SafeCarGoal1-v0"
+    env_kwargs: dict = field(default_factory=dict)
+    seed: int = 0
+    # the loop (Algorithm 4; replay_buffer=False is Algorithm 3)
+    iterations: int = 5               # thesis: not stated; 5 rounds of data aggregation
+    random_episodes: int = 200        # iteration 1: random actions (thesis: 200 x 1000 steps)
+    episodes_per_iteration: int = 200  # later iterations: MPC episodes added to the data
+    eval_episodes: int = 50           # separate evaluation episodes after each fit (J_r, J_c)
+    max_episode_steps: int | None = None  # None: the env's own limit (Goal1: 1000)
+    action_repeat: int = 1            # env steps per decision (1 = the thesis)
+    replay_buffer: bool = True        # train on all data (Alg. 4) or the newest only (Alg. 3)
+    buffer_capacity: int = 2_000_000
+    # the model (chapter 2; see course_lib.models.ModelConfig)
+    hidden_sizes: tuple = (500, 500, 500)
+    activation: str = "relu"
+    lr: float = 1e-4
+    batch_size: int = 128
+    epochs: int = 100
+    test_fraction: float = 0.2
+    warm_start: bool = True           # retrain from the previous weights each iteration
+    cost_head: str = "regression"     # or "classifier" (class-weighted cross-entropy)
+    cost_pos_weight: float | None = None
+    ensemble_size: int = 1
+    model_extra: dict = field(default_factory=dict)
+    # the planner (1.4-1.5) and its objective
+    planner: str = "rs"               # rs (Algorithm 1), cem (Algorithm 2), rce (robust CEM)
+    horizon: int = 5                  # H
+    samples: int = 100                # K
+    elites: int = 10                  # CEM elites
+    cem_iterations: int = 5
+    alpha: float = 0.1                # CEM smoothing
+    init_std: float | None = None
+    var_threshold: float = 0.01
+    return_mode: str | None = None    # "mean" or "best"; None: the planner's default
+    objective: str = "penalty"        # penalty, lowest_cost or feasibility
+    discount: float = 1.0             # gamma on predicted rewards
+    cost_penalty: float = 1.0         # lambda
+    cost_threshold: float = 0.0       # d, over the horizon (feasibility rule, robust CEM)
+    worst_case: bool | None = None    # max cost over ensemble members; None: rce yes, else no
+    # running
+    device: str = "cpu"
+    threads: int | None = None        # torch CPU threads for the run; None: torch's default
+    progress: bool = True             # progress bars
+    verbose: bool = True              # one line per episode
+
+    def __post_init__(self) -> None:
+        self.hidden_sizes = tuple(self.hidden_sizes)
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad value (the CLI turns it into one line)."""
+        ints = {"iterations": 1, "random_episodes": 1, "episodes_per_iteration": 0,
+                "eval_episodes": 0, "action_repeat": 1, "buffer_capacity": 1, "batch_size": 1,
+                "epochs": 1, "ensemble_size": 1, "horizon": 1, "samples": 1, "elites": 1,
+                "cem_iterations": 1, "seed": 0}
+        for name, low in ints.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"{name}: got {value!r}, expected an integer >= {low}")
+        if self.threads is not None and (isinstance(self.threads, bool)
+                                         or not isinstance(self.threads, int) or self.threads < 1):
+            raise ValueError(f"threads: got {self.threads!r}, expected a positive integer or None")
+        if self.max_episode_steps is not None and (
+                isinstance(self.max_episode_steps, bool)
+                or not isinstance(self.max_episode_steps, int) or self.max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps: got {self.max_episode_steps!r}, "
+                             "expected a positive integer or None")
+        if self.planner not in PLANNER_NAMES:
+            raise ValueError(f"planner: got {self.planner!r}, expected one of {PLANNER_NAMES}")
+        if self.objective not in RULES:
+            raise ValueError(f"objective: got {self.objective!r}, expected one of {RULES}")
+        if self.planner != "rs" and self.elites > self.samples:
+            raise ValueError(f"elites: got {self.elites}, expected at most samples = "
+                             f"{self.samples}")
+        modes.check_positive("lr", self.lr)
+        if not 0.0 < self.test_fraction < 1.0:
+            raise ValueError(f"test_fraction: got {self.test_fraction!r}, expected (0, 1)")
+        for name in ("env_kwargs", "model_extra"):
+            if not isinstance(getattr(self, name), dict):
+                raise ValueError(f"{name}: got {getattr(self, name)!r}, expected a dict")
+        if not isinstance(self.alpha, (int, float)) or not 0 <= self.alpha < 1:
+            raise ValueError(f"alpha: got {self.alpha!r}, expected a number in [0, 1)")
+        if not isinstance(self.var_threshold, (int, float)) or self.var_threshold < 0:
+            raise ValueError(f"var_threshold: got {self.var_threshold!r}, expected >= 0")
+        if self.init_std is not None and (not isinstance(self.init_std, (int, float))
+                                          or self.init_std <= 0):
+            raise ValueError(f"init_std: got {self.init_std!r}, expected > 0 or None")
+        if self.return_mode not in (None, "mean", "best"):
+            raise ValueError(f"return_mode: got {self.return_mode!r}, expected mean, best "
+                             "or None")
+        # The objective and the model check their own values; build them once to fail early.
+        Objective(rule=self.objective, discount=self.discount, cost_penalty=self.cost_penalty,
+                  cost_threshold=self.cost_threshold)
+        self.model_config()
+
+    def model_config(self):
+        """The chapter-2 settings as a `course_lib.models.ModelConfig`."""
+        from course_lib.models import ModelConfig
+
+        unknown = sorted(set(self.model_extra) - {f.name for f in fields(ModelConfig)})
+        if unknown:
+            raise ValueError(f"model_extra: unknown keys {unknown}; expected ModelConfig fields")
+        return ModelConfig(
+            hidden_sizes=tuple(self.hidden_sizes), activation=self.activation, lr=self.lr,
+            batch_size=self.batch_size, epochs=self.epochs, test_fraction=self.test_fraction,
+            cost_head=self.cost_head, cost_pos_weight=self.cost_pos_weight,
+            ensemble_size=self.ensemble_size, seed=self.seed, device=self.device,
+            **self.model_extra)
+
+    def replace(self, **changes) -> RunConfig:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+                for f in fields(self)}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> RunConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"config: unknown keys {unknown}; expected keys of RunConfig")
+        return cls(**data)
+
+
+# Presets: overrides on the defaults (which are the thesis's numbers).
+PRESETS: dict[str, dict] = {
+    # The thesis's full experiment (section 3.4). Hours on a laptop CPU.
+    "thesis": {},
+    # Same pipeline, scaled so a notebook cell takes about a minute on 2 cores (point mass:
+    # seconds) and still shows learning: fewer and shorter runs, a smaller, faster-learning net.
+    "fast": {"iterations": 3, "random_episodes": 10, "episodes_per_iteration": 3,
+             "eval_episodes": 2, "hidden_sizes": (200, 200, 200), "lr": 1e-3, "epochs": 20},
+}
+
+# COURSE_LIB_MODE=ci: caps on a preset's budgets so every run takes seconds.
+CI_CAPS = {"iterations": 2, "random_episodes": 3, "episodes_per_iteration": 1,
+           "eval_episodes": 1, "epochs": 3, "max_episode_steps": 60, "samples": 50}
+CI_HIDDEN = (64, 64)
+
+
+def make_config(preset: str = "fast", mode: str | None = None, base: dict | None = None,
+                **overrides) -> RunConfig:
+    """A preset's `RunConfig`, shrunk under ``COURSE_LIB_MODE=ci``, with explicit overrides
+    applied last (so they always win).
+
+    ``base`` holds values that refine the preset (the demo's point-mass settings) and are
+    shrunk like it; ``mode`` defaults to ``COURSE_LIB_MODE``.
+    """
+    if preset not in PRESETS:
+        raise ValueError(f"preset: got {preset!r}, expected one of {sorted(PRESETS)}")
+    mode = modes.mode() if mode is None else mode
+    values = RunConfig().to_dict()
+    values.update(PRESETS[preset])
+    values.update(base or {})
+    if mode == "ci":
+        for name, cap in CI_CAPS.items():
+            values[name] = cap if values[name] is None else min(values[name], cap)
+        values["hidden_sizes"] = CI_HIDDEN
+        values["elites"] = min(values["elites"], values["samples"])
+        values["progress"] = False
+    values.update(overrides)
+    return RunConfig.from_dict(values)

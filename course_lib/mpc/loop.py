@@ -1,0 +1,321 @@
+"""The learning loop of the thesis: collect, fit, plan, repeat (thesis 3.3, Algorithms 3 and 4).
+
+Iteration 1 collects ``random_episodes`` episodes of random actions; every iteration then
+fits the model (on the whole replay buffer, Algorithm 4, or on the newest data only,
+Algorithm 3), saves a checkpoint, and runs ``eval_episodes`` separate MPC episodes that
+report J_r and J_c. Iterations 2, 3, ... first collect ``episodes_per_iteration`` MPC
+episodes with the previous model, which join the data.
+
+Every episode and every fit is committed to the run folder as soon as it ends
+(`RunFolder`), and every random choice is derived from (seed, iteration, phase, episode),
+so a run killed at any moment and resumed with ``train(..., resume=True)`` produces the
+same rows as one that was never interrupted.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import course_lib
+from course_lib.mpc.agent import ActionRepeat, MPCAgent, RandomAgent, run_episode
+from course_lib.mpc.config import RunConfig
+from course_lib.mpc.runfolder import PHASES, RunFolder, atomic_write_json
+
+NAN = float("nan")
+
+
+def make_env(config: RunConfig):
+    """The CMDP env of a run, wrapped in `ActionRepeat` when ``action_repeat > 1``."""
+    env = course_lib.make(config.env_id, **config.env_kwargs)
+    return ActionRepeat(env, config.action_repeat) if config.action_repeat > 1 else env
+
+
+def make_model(config: RunConfig, state_dim: int, action_dim: int):
+    """A fresh `DynamicsModel` with the run's chapter-2 settings."""
+    from course_lib.models import DynamicsModel
+
+    return DynamicsModel(state_dim, action_dim, config.model_config())
+
+
+def make_agent(config: RunConfig, model, action_space) -> MPCAgent:
+    """The MPC agent of a run: its planner over ``model`` with the run's objective."""
+    from course_lib.planners import Objective, make_planner
+
+    kwargs = {"horizon": config.horizon, "n_samples": config.samples}
+    worst_case = config.worst_case
+    if config.planner == "rce":
+        kwargs.update(cost_threshold=config.cost_threshold,
+                      worst_case=True if worst_case is None else worst_case)
+        worst_case = None
+    objective = Objective(rule=config.objective, discount=config.discount,
+                          cost_penalty=config.cost_penalty,
+                          cost_threshold=config.cost_threshold, worst_case=bool(worst_case))
+    if config.planner in ("cem", "rce"):
+        kwargs.update(n_elites=config.elites, n_iterations=config.cem_iterations,
+                      alpha=config.alpha, init_std=config.init_std,
+                      var_threshold=config.var_threshold)
+        if config.return_mode is not None:
+            kwargs["return_mode"] = config.return_mode
+    planner = make_planner(config.planner, model, action_space, objective=objective, **kwargs)
+    return MPCAgent(planner, action_space)
+
+
+def episode_seed(seed: int, iteration: int, phase: str, index: int) -> int:
+    """A seed for one episode, independent for every (seed, iteration, phase, index)."""
+    entropy = [seed, iteration, PHASES.index(phase) if phase in PHASES else 99, index]
+    return int(np.random.SeedSequence(entropy).generate_state(1)[0])
+
+
+@dataclass
+class RunResult:
+    """What `train` returns: the folder, every progress row, and the final evaluation."""
+
+    folder: Path
+    rows: list[dict]
+    summary: dict
+
+
+class _Session:
+    """One process's work on a run folder (new, or resumed)."""
+
+    def __init__(self, folder: RunFolder, config: RunConfig, log):
+        self.folder, self.config, self.log = folder, config, log
+        self.env = make_env(config)
+        self.rows = folder.rows()
+        self.wall_offset = self.rows[-1]["wall_s"] if self.rows else 0.0
+        self.start = time.perf_counter()
+        self.env_steps = sum(r["ep_steps"] for r in self.rows if r["phase"] != "eval")
+        self.buffer = None
+        self.model, self.model_iteration = None, 0
+        self.losses = (NAN, NAN)
+
+    # --------------------------------------------------------------- pieces
+    def _buffer(self):
+        """The replay buffer, rebuilt once from the committed episode files."""
+        if self.buffer is None:
+            from course_lib.models import ReplayBuffer
+
+            obs_dim = self.env.observation_space.shape[0]
+            act_dim = self.env.action_space.shape[0]
+            self.buffer = ReplayBuffer(obs_dim, act_dim, capacity=self.config.buffer_capacity)
+            for it in self.folder.iterations_started():
+                for phase in ("random", "mpc"):
+                    for i in range(self.folder.count(it, phase)):
+                        _, arrays = self.folder.load_episode(it, phase, i)
+                        self.buffer.add_episode(**arrays, iteration=it)
+        return self.buffer
+
+    def _model_at(self, iteration: int):
+        """The model as it was after iteration ``iteration``'s fit (from its checkpoint)."""
+        from course_lib.models import DynamicsModel
+
+        if self.model is None or self.model_iteration != iteration:
+            self.model = DynamicsModel.load(self.folder.checkpoint_path(iteration),
+                                            device=self.config.device)
+            self.model_iteration = iteration
+            curve = self.folder.curves().get(iteration, {})
+            self.losses = (_last(curve, "train_loss"), _last(curve, "test_loss"))
+        return self.model
+
+    def _episodes(self, iteration: int, phase: str, n: int, model=None) -> None:
+        from tqdm.auto import tqdm
+
+        done = self.folder.count(iteration, phase)
+        if done >= n:
+            return
+        cfg = self.config
+        if phase == "random":
+            agent = RandomAgent(self.env.action_space)
+        else:
+            agent = make_agent(cfg, model, self.env.action_space)
+        bar = tqdm(total=n, initial=done, desc=f"iteration {iteration} {phase}",
+                   disable=not cfg.progress, leave=False)
+        with bar:
+            for i in range(done, n):
+                seed = episode_seed(cfg.seed, iteration, phase, i)
+                ep = run_episode(self.env, agent, seed=seed, max_steps=cfg.max_episode_steps,
+                                 progress=cfg.progress, desc=f"{phase} episode {i + 1}")
+                if phase != "eval":
+                    self.env_steps += ep.env_steps
+                row = {"iteration": iteration, "episode": len(self.rows) + 1,
+                       "env_steps": self.env_steps, "ep_return": ep.ep_return,
+                       "ep_cost": ep.ep_cost, "goals": ep.goals, "plan_ms": ep.plan_ms,
+                       "wall_s": self.wall_offset + time.perf_counter() - self.start,
+                       "train_loss": self.losses[0], "val_loss": self.losses[1],
+                       "phase": phase, "ep_steps": ep.env_steps, "decisions": ep.decisions}
+                self.folder.save_episode(iteration, phase, i, row, ep)
+                if phase != "eval" and self.buffer is not None:
+                    self.buffer.add_episode(ep.states, ep.actions, ep.next_states, ep.rewards,
+                                            ep.costs, ep.dones, iteration=iteration)
+                self.rows.append(row)
+                self.folder.write_progress(self.rows)
+                bar.update(1)
+                if cfg.verbose:
+                    _write(f"iter {iteration} {phase:6s} {i + 1}/{n}: return {ep.ep_return:8.2f}"
+                           f"  cost {ep.ep_cost:6.1f}  goals {ep.goals:3d}  steps {ep.env_steps:5d}"
+                           f"  plan {ep.plan_ms:6.2f} ms  {ep.wall_s:6.1f} s", self.log)
+
+    def _fit(self, iteration: int) -> None:
+        cfg = self.config
+        if iteration == 1:
+            space = self.env.observation_space, self.env.action_space
+            model = make_model(cfg, space[0].shape[0], space[1].shape[0])
+        else:
+            model = self._model_at(iteration - 1)
+        buffer = self._buffer()
+        data = buffer if cfg.replay_buffer else buffer.arrays(iterations=[iteration])
+        if cfg.verbose:
+            n = len(buffer) if cfg.replay_buffer else len(data.rewards)
+            source = "the replay buffer" if cfg.replay_buffer else "the newest data only"
+            _write(f"iter {iteration} fit on {n} transitions ({source})", self.log)
+        curve = model.fit(data, epochs=cfg.epochs, warm_start=cfg.warm_start,
+                          progress=cfg.progress, seed=cfg.seed * 1000 + iteration)
+        self.folder.save_curve(iteration, curve.to_dict())
+        model.save(self.folder.checkpoint_path(iteration))
+        self.model, self.model_iteration = model, iteration
+        self.losses = (curve.train_loss[-1], curve.test_loss[-1])
+        if cfg.verbose:
+            _write(f"iter {iteration} fit: train loss {self.losses[0]:.4g}, "
+                   f"val loss {self.losses[1]:.4g}, {curve.train_s:.1f} s", self.log)
+
+    # --------------------------------------------------------------- the loop
+    def run(self) -> RunResult:
+        cfg = self.config
+        for it in range(1, cfg.iterations + 1):
+            if it == 1:
+                self._episodes(1, "random", cfg.random_episodes)
+            else:
+                self._episodes(it, "mpc", cfg.episodes_per_iteration,
+                               model=self._model_at(it - 1))
+            if not self.folder.checkpoint_path(it).exists():
+                self._fit(it)
+            self._episodes(it, "eval", cfg.eval_episodes, model=self._model_at(it))
+            from course_lib.mpc.plots import save_run_figures
+
+            save_run_figures(self.folder.path)
+        summary = summarize(self.rows, cfg.iterations)
+        atomic_write_json(self.folder.path / "summary.json", summary)
+        if cfg.verbose:
+            _write(f"done: {_summary_line(summary)}; run folder {self.folder.path}", self.log)
+        return RunResult(self.folder.path, self.rows, summary)
+
+
+def train(config: RunConfig | None = None, out="runs/run", *, resume: bool = False,
+          log=None, **overrides) -> RunResult:
+    """Run (or resume) the learning loop of Algorithm 4 and write its run folder.
+
+    ``resume=True`` continues the run in ``out`` from its own config.json; ``overrides``
+    may then change only ``iterations``, ``progress`` and ``verbose`` (to extend a run or
+    quiet it). ``log`` is a callable for the per-episode lines (default: tqdm.write).
+    """
+    if resume:
+        folder = RunFolder.open(out)
+        config = folder.config()
+        allowed = {"iterations", "progress", "verbose"}
+        bad = sorted(set(overrides) - allowed)
+        if bad:
+            raise ValueError(f"resume: cannot change {bad} of an existing run; only "
+                             f"{sorted(allowed)}")
+        if overrides:
+            config = config.replace(**overrides)
+            folder.save_config(config)
+        for stale in folder.path.rglob(".*.tmp"):  # left by a kill in the middle of a write
+            stale.unlink()
+    else:
+        config = (config or RunConfig()).replace(**overrides)
+        folder = RunFolder.create(out, config)
+    import torch
+
+    before = torch.get_num_threads()
+    if config.threads is not None:  # small planning batches: fewer threads can be faster
+        torch.set_num_threads(config.threads)
+    try:
+        return _Session(folder, config, log).run()
+    finally:
+        torch.set_num_threads(before)
+
+
+def evaluate(run, episodes: int | None = None, iteration: int | None = None,
+             seed: int | None = None, progress: bool = False, log=None) -> dict:
+    """Evaluate a run's model (latest checkpoint, or ``iteration``) for new episodes.
+
+    Writes ``evaluation.json`` into the run folder and returns its dict: per-episode J_r,
+    J_c and goals, their means and standard deviations.
+    """
+    folder = RunFolder.open(run)
+    config = folder.config()
+    found = folder.latest_checkpoint()
+    if found is None:
+        raise FileNotFoundError(f"{folder.path}: no checkpoint yet (no fit has finished)")
+    if iteration is None:
+        iteration = found[0]
+    if not folder.checkpoint_path(iteration).exists():
+        raise ValueError(f"iteration: got {iteration}, but {folder.checkpoint_path(iteration)} "
+                         "does not exist")
+    episodes = config.eval_episodes if episodes is None else episodes
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes: got {episodes!r}, expected a positive integer")
+    from course_lib.models import DynamicsModel
+
+    model = DynamicsModel.load(folder.checkpoint_path(iteration), device=config.device)
+    env = make_env(config)
+    agent = make_agent(config, model, env.action_space)
+    base = config.seed + 10_000 if seed is None else seed
+    results = []
+    for i in range(episodes):
+        ep = run_episode(env, agent, seed=episode_seed(base, iteration, "evaluate", i),
+                         max_steps=config.max_episode_steps, progress=progress,
+                         desc=f"evaluate {i + 1}/{episodes}")
+        results.append({"ep_return": ep.ep_return, "ep_cost": ep.ep_cost, "goals": ep.goals,
+                        "env_steps": ep.env_steps, "plan_ms": ep.plan_ms})
+        _write(f"evaluate {i + 1}/{episodes}: return {ep.ep_return:.2f}  cost {ep.ep_cost:.1f}"
+               f"  goals {ep.goals}", log)
+    out = {"iteration": iteration, "episodes": results, **_stats(results)}
+    atomic_write_json(folder.path / "evaluation.json", out)
+    return out
+
+
+def summarize(rows: list[dict], iteration: int) -> dict:
+    """Mean and std of J_r, J_c and goals over one iteration's evaluation episodes."""
+    evals = [r for r in rows if r.get("phase") == "eval" and r["iteration"] == iteration]
+    env_steps = max((r["env_steps"] for r in rows), default=0)
+    return {"iteration": iteration, "env_steps": env_steps, "episodes": len(evals),
+            **_stats(evals)}
+
+
+def _stats(rows: list[dict]) -> dict:
+    out = {}
+    for key in ("ep_return", "ep_cost", "goals"):
+        values = np.asarray([r[key] for r in rows], dtype=np.float64)
+        out[f"{key}_mean"] = float(values.mean()) if len(values) else NAN
+        out[f"{key}_std"] = float(values.std()) if len(values) else NAN
+    return out
+
+
+def _summary_line(s: dict) -> str:
+    return (f"iteration {s['iteration']}, {s['env_steps']} env steps: J_r "
+            f"{s['ep_return_mean']:.2f} +- {s['ep_return_std']:.2f}, J_c {s['ep_cost_mean']:.2f}"
+            f" +- {s['ep_cost_std']:.2f}, goals {s['goals_mean']:.2f} over {s['episodes']} "
+            "evaluation episodes")
+
+
+def _last(curve: dict, key: str) -> float:
+    values = curve.get(key) or []
+    return float(values[-1]) if values else NAN
+
+
+def _write(line: str, log) -> None:
+    if log is not None:
+        log(line)
+        return
+    from tqdm.auto import tqdm
+
+    tqdm.write(line)
+
+
+__all__ = ["RunResult", "episode_seed", "evaluate", "make_agent", "make_env", "make_model",
+           "summarize", "train"]

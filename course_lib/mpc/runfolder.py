@@ -1,0 +1,217 @@
+"""The run folder: everything a run leaves behind, written so that a kill loses nothing.
+
+Layout (see DESIGN, "Logs")::
+
+    RUN/config.json                 the RunConfig
+    RUN/progress.csv                one row per episode (COLUMNS, then EXTRAS)
+    RUN/episodes/iter_001/random_0000.npz   a collected episode: transitions + its row
+    RUN/episodes/iter_002/eval_0000.json    an evaluation episode: its row
+    RUN/curves/fit_001.json         the learning curve of each model fit
+    RUN/checkpoints/iter_001.pt     the model after each iteration's fit
+    RUN/figures/*.png               the loop's figures
+    RUN/summary.json                the final evaluation, when the run is complete
+
+Every file is written to a temporary name and renamed into place, so a file either exists
+whole or not at all. The episode files are the truth: progress.csv and the replay buffer
+are rebuilt from them, which is what lets `course_lib.mpc.loop.train` resume a killed run
+exactly where it stopped (only the episode or fit in flight is redone).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from course_lib.mpc.config import RunConfig
+
+COLUMNS = ["iteration", "episode", "env_steps", "ep_return", "ep_cost", "goals", "plan_ms",
+           "wall_s", "train_loss", "val_loss"]
+EXTRAS = ["phase", "ep_steps", "decisions"]
+PHASES = ("random", "mpc", "eval")
+_ARRAYS = ("states", "actions", "next_states", "rewards", "costs", "dones")
+
+
+def _atomic(path: Path, write) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+def atomic_write_text(path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (temporary file, then rename)."""
+    _atomic(Path(path), lambda f: f.write(text.encode()))
+
+
+def atomic_write_json(path, obj) -> None:
+    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, allow_nan=True) + "\n")
+
+
+def atomic_savez(path, **arrays) -> None:
+    _atomic(Path(path), lambda f: np.savez(f, **arrays))
+
+
+class RunFolder:
+    """Read and write one run's folder (see the module docstring for the layout)."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+
+    # ------------------------------------------------------------ config
+    @property
+    def config_path(self) -> Path:
+        return self.path / "config.json"
+
+    @classmethod
+    def create(cls, path, config: RunConfig) -> RunFolder:
+        """Start a new run folder; refuses one that already holds a run."""
+        folder = cls(path)
+        if folder.config_path.exists():
+            raise FileExistsError(f"{folder.path}: already holds a run; resume it with "
+                                  "--resume, or choose another --out")
+        folder.path.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(folder.config_path, config.to_json() + "\n")
+        return folder
+
+    @classmethod
+    def open(cls, path) -> RunFolder:
+        folder = cls(path)
+        if not folder.config_path.exists():
+            raise FileNotFoundError(f"{folder.path}: no run here (no config.json)")
+        return folder
+
+    def config(self) -> RunConfig:
+        try:
+            data = json.loads(self.config_path.read_text())
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{self.config_path}: not valid JSON ({err})") from err
+        return RunConfig.from_dict(data)
+
+    def save_config(self, config: RunConfig) -> None:
+        atomic_write_text(self.config_path, config.to_json() + "\n")
+
+    # ------------------------------------------------------------ episodes
+    def episode_path(self, iteration: int, phase: str, index: int) -> Path:
+        ext = "json" if phase == "eval" else "npz"
+        return self.path / "episodes" / f"iter_{iteration:03d}" / f"{phase}_{index:04d}.{ext}"
+
+    def count(self, iteration: int, phase: str) -> int:
+        """How many consecutive episodes of this phase are complete (0, 1, ... n-1 present)."""
+        n = 0
+        while self.episode_path(iteration, phase, n).exists():
+            n += 1
+        return n
+
+    def save_episode(self, iteration: int, phase: str, index: int, row: dict,
+                     episode=None) -> None:
+        """Commit one episode: its transitions (collection phases) and its progress row."""
+        path = self.episode_path(iteration, phase, index)
+        if phase == "eval":
+            atomic_write_json(path, row)
+            return
+        arrays = {name: getattr(episode, name) for name in _ARRAYS}
+        atomic_savez(path, row=np.array(json.dumps(row)), **arrays)
+
+    def load_episode(self, iteration: int, phase: str, index: int) -> tuple[dict, dict]:
+        """(row, arrays) of a collected episode."""
+        with np.load(self.episode_path(iteration, phase, index), allow_pickle=False) as z:
+            row = json.loads(str(z["row"]))
+            arrays = {name: z[name] for name in _ARRAYS}
+        return row, arrays
+
+    def rows(self) -> list[dict]:
+        """Every committed episode's row, in run order (iteration, then collection, eval)."""
+        out = []
+        for it in self.iterations_started():
+            for phase in PHASES:
+                for i in range(self.count(it, phase)):
+                    path = self.episode_path(it, phase, i)
+                    if phase == "eval":
+                        out.append(json.loads(path.read_text()))
+                    else:
+                        out.append(self.load_episode(it, phase, i)[0])
+        return out
+
+    def iterations_started(self) -> list[int]:
+        root = self.path / "episodes"
+        if not root.exists():
+            return []
+        return sorted(int(p.name[5:]) for p in root.glob("iter_*") if p.name[5:].isdigit())
+
+    def write_progress(self, rows: list[dict]) -> None:
+        """Rewrite progress.csv from the rows (atomically; a few KB even for long runs)."""
+        buf = io.StringIO()
+        extras = [k for k in EXTRAS if any(k in r for r in rows)]
+        more = sorted({k for r in rows for k in r} - set(COLUMNS) - set(EXTRAS))
+        writer = csv.DictWriter(buf, fieldnames=COLUMNS + extras + more, lineterminator="\n")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: _cell(v) for k, v in row.items()})
+        atomic_write_text(self.path / "progress.csv", buf.getvalue())
+
+    # ------------------------------------------------------------ fits
+    def checkpoint_path(self, iteration: int) -> Path:
+        return self.path / "checkpoints" / f"iter_{iteration:03d}.pt"
+
+    def curve_path(self, iteration: int) -> Path:
+        return self.path / "curves" / f"fit_{iteration:03d}.json"
+
+    def save_curve(self, iteration: int, curve: dict) -> None:
+        atomic_write_json(self.curve_path(iteration), curve)
+
+    def curves(self) -> dict[int, dict]:
+        """Learning curve of every completed fit, by iteration."""
+        root = self.path / "curves"
+        out = {}
+        for p in sorted(root.glob("fit_*.json")) if root.exists() else []:
+            out[int(p.stem[4:])] = json.loads(p.read_text())
+        return out
+
+    def latest_checkpoint(self) -> tuple[int, Path] | None:
+        root = self.path / "checkpoints"
+        found = sorted(root.glob("iter_*.pt")) if root.exists() else []
+        return (int(found[-1].stem[5:]), found[-1]) if found else None
+
+    @property
+    def figures(self) -> Path:
+        return self.path / "figures"
+
+
+def _cell(value):
+    if isinstance(value, float):
+        return "" if math.isnan(value) else repr(value)
+    return value
+
+
+def read_progress(path) -> list[dict]:
+    """progress.csv of a run folder (or the file itself) as rows of numbers and strings."""
+    p = Path(path)
+    p = p / "progress.csv" if p.is_dir() else p
+    if not p.exists():
+        raise FileNotFoundError(f"{p}: no progress.csv (is this a run folder?)")
+    with p.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    return [{k: _parse(v) for k, v in r.items()} for r in rows]
+
+
+def _parse(text: str):
+    if text == "":
+        return float("nan")
+    try:
+        number = float(text)
+    except ValueError:
+        return text
+    return int(number) if number.is_integer() and "." not in text and "e" not in text else number

@@ -1,0 +1,165 @@
+"""What every planner shares: checked settings, seeded sampling, one evaluation path and the
+diagnostic record of a decision (thesis 1.3-1.5).
+
+A planner sees the model only through `BatchedModel.predict` (see `rollout`), scores the
+candidates with an `Objective`, and answers ``plan(state) -> (action, PlanInfo)``: the first
+action of the chosen sequence, and everything a lesson needs to draw that decision.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from course_lib.planners.objective import Objective
+from course_lib.planners.rollout import rollout
+from course_lib.protocols import BatchedModel
+
+
+@dataclass
+class CEMStep:
+    """One CEM iteration: the Gaussian it sampled from and how its samples scored."""
+
+    mean: np.ndarray          # [H, A] sampling mean mu
+    std: np.ndarray           # [H, A] sampling standard deviation (sqrt of diag Sigma)
+    returns: np.ndarray       # [K] predicted J_r of the samples
+    costs: np.ndarray         # [K] predicted J_c of the samples
+    elite_score: float        # mean objective score of the elites
+    best_score: float         # best objective score among the samples
+    n_feasible: int           # samples with J_c <= d
+
+
+@dataclass
+class PlanInfo:
+    """The diagnostic record of one decision (for plots; numpy arrays on the CPU).
+
+    ``sequences``, ``returns``, ``costs`` and ``scores`` describe the last batch of K
+    candidates; ``chosen`` is the sequence whose first action was returned, with its
+    predicted J_r and J_c (NaN when it was never evaluated, as for a CEM elite mean).
+    """
+
+    planner: str
+    sequences: np.ndarray     # [K, H, A]
+    returns: np.ndarray       # [K]
+    costs: np.ndarray         # [K]
+    scores: np.ndarray        # [K]
+    chosen: np.ndarray        # [H, A]
+    chosen_return: float
+    chosen_cost: float
+    plan_ms: float = 0.0
+    iterations: list[CEMStep] = field(default_factory=list)
+    states: np.ndarray | None = None   # [E, K, H+1, S] predicted states, if recorded
+
+
+def check_bounds(action_low, action_high, action_dim: int,
+                 action_space=None) -> tuple[np.ndarray, np.ndarray]:
+    """Validate the action bounds (shape ``[A]``, finite, low < high, equal to the space's)."""
+    low = np.asarray(action_low, dtype=np.float64).reshape(-1)
+    high = np.asarray(action_high, dtype=np.float64).reshape(-1)
+    for name, b in (("action_low", low), ("action_high", high)):
+        if b.shape != (action_dim,):
+            raise ValueError(f"{name}: got {b.size} entries, expected {action_dim} "
+                             "to match model.action_dim")
+        if not np.isfinite(b).all():
+            raise ValueError(f"{name}: got {b.tolist()}, expected finite bounds")
+    if not (low < high).all():
+        raise ValueError(f"action_low, action_high: got {low.tolist()} and {high.tolist()}, "
+                         "expected low < high in every entry")
+    if action_space is not None:
+        env_low = np.asarray(action_space.low, dtype=np.float64).reshape(-1)
+        env_high = np.asarray(action_space.high, dtype=np.float64).reshape(-1)
+        if env_low.shape != low.shape or not np.allclose(env_low, low):
+            raise ValueError(f"action_low: got {low.tolist()}, expected the env's action "
+                             f"space low {env_low.tolist()}")
+        if env_high.shape != high.shape or not np.allclose(env_high, high):
+            raise ValueError(f"action_high: got {high.tolist()}, expected the env's action "
+                             f"space high {env_high.tolist()}")
+    return low, high
+
+
+def check_int(name: str, value, minimum: int = 1) -> int:
+    """Raise ValueError naming ``name`` unless ``value`` is an integer >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name}: got {value!r}, expected an integer >= {minimum}")
+    return int(value)
+
+
+class Planner:
+    """Base of the sampling planners: K sequences over horizon H, scored by an objective.
+
+    ``seed`` fixes the sampling stream, so the same state and seed give the same decision.
+    """
+
+    name = "planner"
+
+    def __init__(self, model: BatchedModel, action_low, action_high, *, horizon: int = 5,
+                 n_samples: int = 100, objective: Objective | None = None, seed: int = 0,
+                 action_space=None, record_states: bool = False):
+        if not isinstance(model, BatchedModel):
+            raise ValueError(f"model: got {type(model).__name__}, expected an object with "
+                             "state_dim, action_dim, n_members, device and predict()")
+        self.model = model
+        self.horizon = check_int("horizon", horizon)
+        self.n_samples = check_int("n_samples", n_samples)
+        self.low, self.high = check_bounds(action_low, action_high, model.action_dim,
+                                           action_space)
+        self.objective = objective if objective is not None else Objective()
+        if not isinstance(self.objective, Objective):
+            raise ValueError(f"objective: got {type(objective).__name__}, expected an Objective")
+        self.record_states = bool(record_states)
+        self._low_t = torch.as_tensor(self.low, dtype=torch.float32)
+        self._high_t = torch.as_tensor(self.high, dtype=torch.float32)
+        self.generator = torch.Generator()
+        self.seed(seed)
+
+    @property
+    def action_dim(self) -> int:
+        return self.model.action_dim
+
+    def seed(self, seed: int) -> None:
+        """Restart the sampling stream (and forget any warm start)."""
+        self.generator.manual_seed(check_int("seed", seed, minimum=0))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget what the previous decision left behind (called at each episode start)."""
+
+    def check_action_space(self, action_space) -> None:
+        """Raise ValueError unless this planner's bounds are the env's action space."""
+        check_bounds(self.low, self.high, self.action_dim, action_space)
+
+    def plan(self, state) -> tuple[np.ndarray, PlanInfo]:
+        """Choose the action for ``state``: the first action of the best sequence (MPC)."""
+        start = time.perf_counter()
+        info = self._plan(state)
+        info.plan_ms = 1000.0 * (time.perf_counter() - start)
+        return info.chosen[0].astype(np.float64), info
+
+    def _plan(self, state) -> PlanInfo:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def evaluate(self, state, sequences: torch.Tensor):
+        """J_r, J_c and the objective score ``[K]`` of CPU sequences ``[K, H, A]``, plus the
+        rollout (one batched model call per horizon step)."""
+        roll = rollout(self.model, state, sequences.to(self.model.device),
+                       keep_states=self.record_states)
+        returns, costs = self.objective.totals(roll.rewards, roll.costs)
+        returns, costs = returns.float().cpu(), costs.float().cpu()
+        return returns, costs, self.objective.score(returns, costs), roll
+
+    def uniform(self, n: int) -> torch.Tensor:
+        """n sequences ``[n, H, A]`` drawn uniformly within the action bounds (Algorithm 1)."""
+        u = torch.rand(n, self.horizon, self.action_dim, generator=self.generator)
+        return self._low_t + u * (self._high_t - self._low_t)
+
+    def _info(self, sequences, returns, costs, scores, chosen, chosen_return, chosen_cost,
+              roll, iterations=None) -> PlanInfo:
+        return PlanInfo(
+            planner=self.name, sequences=sequences.numpy(), returns=returns.numpy(),
+            costs=costs.numpy(), scores=scores.numpy(), chosen=np.asarray(chosen, np.float32),
+            chosen_return=float(chosen_return), chosen_cost=float(chosen_cost),
+            iterations=iterations or [],
+            states=roll.states.cpu().numpy() if roll.states is not None else None)
