@@ -1,0 +1,36 @@
+"""Rebuild docs/results.md from saved runs (no rerunning).
+
+    .venv/bin/python scripts/build_results.py                       # from docs/runs
+    .venv/bin/python scripts/build_results.py --collect runs/results  # copy finished runs first
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from course_lib.results_page import build_page, collect
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--collect", default=None, help="copy run files from this folder first")
+    parser.add_argument("--runs", default=str(ROOT / "docs" / "runs"))
+    parser.add_argument("--out", default=str(ROOT / "docs" / "results.md"))
+    parser.add_argument("--figures", default=str(ROOT / "docs" / "figures"))
+    args = parser.parse_args(argv)
+    if args.collect:
+        collect(args.collect, args.runs)
+    commands = "\n".join(
+        (ROOT / "scripts" / name).read_text() for name in ("results_runs.sh", "results_extra.sh")
+        if (ROOT / "scripts" / name).exists())
+    out = build_page(args.runs, args.out, args.figures, commands=commands)
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# Extra runs for docs/results.md: Algorithm 3 (no replay buffer, Fig. 23) and the
+# learning-rate sweep (Fig. 24-25). Resumable like scripts/results_runs.sh.
+set -uo pipefail
+cd "$(dirname "$0")/.."
+PY=${PY:-.venv/bin/python}
+ROOT=${ROOT:-runs/results}
+export OMP_WAIT_POLICY=PASSIVE
+mkdir -p "$ROOT"
+out=$ROOT/car_rs_alg3_s0
+if [ ! -f "$out/summary.json" ]; then
+  resume=""; [ -f "$out/config.json" ] && resume="--resume"
+  $PY -m course_lib train --env course_lib/SafeCarGoal1-v0 --preset fast --iterations 3 \
+    --random-episodes 30 --episodes-per-iteration 5 --eval-episodes 5 --horizon 5 \
+    --samples 100 --threads 1 --no-progress --planner rs --replay-buffer false --seed 0 \
+    --out "$out" $resume > "$ROOT/car_rs_alg3_s0.log" 2>&1
+fi
+[ -f "$ROOT/lr_sweep.json" ] || $PY scripts/lr_sweep.py --out "$ROOT/lr_sweep.json"

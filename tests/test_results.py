@@ -1,0 +1,60 @@
+"""The results page rebuilds from saved runs without rerunning them (issue 7)."""
+
+from __future__ import annotations
+
+import pytest
+
+from course_lib.baselines import TRPOConfig, train_trpo
+from course_lib.models import collect_random
+from course_lib.mpc.config import make_config
+from course_lib.mpc.loop import train
+from course_lib.mpc.runfolder import atomic_write_json
+from course_lib.results import final_eval, lr_sweep, results_table, steps_to_reach
+from course_lib.results_page import build_page, collect
+
+import course_lib
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    quiet = lambda line: None  # noqa: E731
+    for name, extra in (("car_rs_s0", {}), ("car_rs_s1", {"seed": 1}),
+                        ("car_rs_alg3_s0", {"replay_buffer": False})):
+        cfg = make_config("fast", mode="ci", env_id="course_lib/PointMass-v0", threads=1, **extra)
+        train(cfg, root / name, log=quiet)
+    train_trpo(root / "trpo_s0", TRPOConfig(env_id="course_lib/PointMass-v0", total_steps=600,
+                                            n_steps=200, batch_size=50), progress=False)
+    env = course_lib.make("course_lib/PointMass-v0")
+    data = collect_random(env, 400, seed=0, progress=False)
+    curves = lr_sweep(data, [1e-2, 1e-4], 4, 2, epochs=2, hidden_sizes=(16,))
+    atomic_write_json(root / "lr_sweep.json", {"curves": {str(k): v for k, v in curves.items()}})
+    return root
+
+
+def test_table_and_page_rebuild_from_saved_runs(runs, tmp_path):
+    docs = tmp_path / "docs"
+    copied = collect(runs, docs / "runs")
+    assert {p.name for p in copied} >= {"car_rs_s0", "trpo_s0", "car_rs_alg3_s0"}
+    assert not list((docs / "runs").rglob("*.pt"))  # checkpoints stay out of docs/
+    page = build_page(docs / "runs", docs / "results.md", docs / "figures",
+                      commands="python -m course_lib train ...")
+    text = page.read_text()
+    assert "| MPC-RS | 2 |" in text and "| random actions |" in text
+    assert "TRPO (unconstrained, seed 0)" in text
+    for fig in ("fig21_22_trpo", "fig23_no_replay_buffer", "fig24_25_lr_sweep",
+                "fig26_replay_buffer", "fig27_28_mpc_rs"):
+        assert (docs / "figures" / f"{fig}.png").stat().st_size > 1000
+        assert f"figures/{fig}.png" in text
+    assert "python -m course_lib train ..." in text
+    # Rebuilding gives the same table (nothing is rerun, nothing random).
+    again = build_page(docs / "runs", docs / "results2.md", docs / "figures").read_text()
+    assert text.split("## Figures")[0] == again.split("## Figures")[0]
+
+
+def test_final_eval_and_table(runs):
+    f = final_eval(runs / "car_rs_s0")
+    assert f["episodes"] >= 1 and f["env_steps"] > 0
+    table = results_table({"X": [runs / "car_rs_s0"]})
+    assert table.splitlines()[2].startswith("| X | 1 |")
+    assert steps_to_reach(runs / "trpo_s0", "ep_return", 1e9) is None
