@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+import course_lib
 from course_lib.baselines import TRPOConfig, train_trpo
 from course_lib.models import collect_random
 from course_lib.mpc.config import make_config
@@ -11,8 +12,6 @@ from course_lib.mpc.loop import train
 from course_lib.mpc.runfolder import atomic_write_json
 from course_lib.results import final_eval, lr_sweep, results_table, steps_to_reach
 from course_lib.results_page import build_page, collect
-
-import course_lib
 
 
 @pytest.fixture(scope="module")

@@ -52,8 +52,8 @@ def _exercise_dir(request) -> Path:
     return Path(request.node.path).parent
 
 
-def _forbidden_imports(path: Path, names: set[str]) -> list[str]:
-    """Imports of the library's reference for the functions the student must write."""
+def _forbidden_imports(path: Path) -> list[str]:
+    """Imports of the library (its reference, or what the reference is built on)."""
     try:
         tree = ast.parse(path.read_text(encoding="utf-8"))
     except SyntaxError:
@@ -61,17 +61,15 @@ def _forbidden_imports(path: Path, names: set[str]) -> list[str]:
     found = []
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("course_lib"):
-            for alias in node.names:
-                if alias.name in names or alias.name == "*":
-                    found.append(f"from {node.module} import {alias.name}")
+            # A student file needs nothing from the library: any such import is a shortcut
+            # (the reference itself, or the class it is built on).
+            found.extend(f"from {node.module} import {alias.name}" for alias in node.names)
         elif isinstance(node, ast.Import):
             for alias in node.names:
                 if alias.name.startswith("course_lib"):
                     found.append(f"import {alias.name}")
         elif isinstance(node, ast.Call) and getattr(node.func, "id", "") == "__import__":
             found.append("__import__(...)")
-        elif isinstance(node, ast.Name) and node.id == "reference":
-            pass
     return found
 
 
@@ -108,7 +106,7 @@ def submission(request):
     if choice != "reference":
         reference = _load_module(folder / "reference.py", f"_reference_{tag}")
         names = set(getattr(reference, "__all__", []))
-        flags = _forbidden_imports(path, names)
+        flags = _forbidden_imports(path)
         for name in names:
             fn = getattr(module, name, None)
             if fn is not None and getattr(fn, "__module__", "").startswith("course_lib"):

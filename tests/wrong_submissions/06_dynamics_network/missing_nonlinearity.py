@@ -1,0 +1,34 @@
+"""Stacks the linear layers with no activation between them (a linear model in disguise).
+FAILS: test_forward_matches_reference_for_each_activation
+PASSES: test_layers_and_parameter_count, test_train_epoch_matches_reference
+"""
+
+import torch
+from torch import nn
+
+ACTIVATIONS = {"relu": nn.ReLU, "leaky_relu": nn.LeakyReLU, "sigmoid": nn.Sigmoid, "tanh": nn.Tanh}
+
+
+class DynamicsNetwork(nn.Module):
+    def __init__(self, in_dim, out_dim, hidden_sizes=(500, 500, 500), activation="relu"):
+        super().__init__()
+        sizes = [in_dim, *hidden_sizes, out_dim]
+        pairs = zip(sizes[:-1], sizes[1:], strict=True)
+        self.layers = nn.Sequential(*[nn.Linear(a, b) for a, b in pairs])
+
+    def forward(self, x):
+        return self.layers(x)
+
+
+def train_epoch(net, optimizer, x, y, batch_size, generator):
+    perm = torch.randperm(len(x), generator=generator)
+    total = 0.0
+    for b in range(0, len(x), batch_size):
+        idx = perm[b:b + batch_size]
+        loss = ((net(x[idx]) - y[idx]) ** 2).mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        total += loss.item() * len(idx)
+    return total / len(x)
+
