@@ -9,17 +9,6 @@ import torch
 from course_lib.models import CheckpointError, DynamicsModel, ModelConfig
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    """Small networks run faster on one thread, and far faster on a busy shared CPU, where
-    a second OpenMP thread waits on a descheduled peer; restored afterwards."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
-
 def _trained(**cfg):
     rng = np.random.default_rng(0)
     s = rng.normal(size=(200, 5)) * [1, 10, 0.1, 3, 0]  # one constant column

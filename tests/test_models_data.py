@@ -3,21 +3,9 @@
 import gymnasium
 import numpy as np
 import pytest
-import torch
 
 from course_lib.cmdp.base import CMDPEnv
 from course_lib.models import ReplayBuffer, collect_random, split_indices
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    """Small networks run faster on one thread, and far faster on a busy shared CPU, where
-    a second OpenMP thread waits on a descheduled peer; restored afterwards."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
 
 
 class DriftCMDP(CMDPEnv):

@@ -6,7 +6,6 @@ change" guess s_{t+1} = s_t, the natural baseline for a delta-state model (eq. 5
 
 import numpy as np
 import pytest
-import torch
 
 import course_lib
 from course_lib.models import (
@@ -19,15 +18,6 @@ from course_lib.models import (
 
 pytest.importorskip("course_lib.envs.goal")
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    """Small networks run faster on one thread, and far faster on a busy shared CPU, where
-    a second OpenMP thread waits on a descheduled peer; restored afterwards."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 

@@ -12,17 +12,6 @@ from course_lib.models.network import init_parameters
 from course_lib.protocols import BatchedModel
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    """Small networks run faster on one thread, and far faster on a busy shared CPU, where
-    a second OpenMP thread waits on a descheduled peer; restored afterwards."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
-
 def test_defaults_are_the_thesis_numbers():
     c = ModelConfig()
     assert c.hidden_sizes == (500, 500, 500) and c.activation == "relu" and c.init == "default"

@@ -10,15 +10,6 @@ from course_lib.models import DynamicsModel, ModelConfig, ReplayBuffer, multi_st
 S, A = 4, 2
 SMALL = dict(hidden_sizes=(64, 64), lr=3e-3, batch_size=128, epochs=25)
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    """Small networks run faster on one thread, and far faster on a busy shared CPU, where
-    a second OpenMP thread waits on a descheduled peer; restored afterwards."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
 
 
 def linear_system(n_episodes=40, length=50, seed=0, unsafe_edge=1.0):
