@@ -12,13 +12,14 @@ cost in ``info["cost"]``), so that Gymnasium's checker and stable-baselines3 wor
 
 from __future__ import annotations
 
+import abc
 from typing import Any
 
 import gymnasium
 import numpy as np
 
 
-class CMDPEnv:
+class CMDPEnv(abc.ABC):
     """Base class of a CMDP with the 6-tuple step.
 
     Subclasses set ``observation_space`` and ``action_space`` (Gymnasium spaces) and
@@ -30,11 +31,13 @@ class CMDPEnv:
     observation_space: gymnasium.spaces.Space
     action_space: gymnasium.spaces.Space
 
+    @abc.abstractmethod
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        raise NotImplementedError  # pragma: no cover - abstract
+        """Start an episode: ``(obs, info)``."""
 
+    @abc.abstractmethod
     def step(self, action):
-        raise NotImplementedError  # pragma: no cover - abstract
+        """One step: ``(obs, reward, cost, terminated, truncated, info)``."""
 
     def render(self):
         return None

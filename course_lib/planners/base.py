@@ -8,6 +8,7 @@ action of the chosen sequence, and everything a lesson needs to draw that decisi
 
 from __future__ import annotations
 
+import abc
 import time
 from dataclasses import dataclass, field
 
@@ -87,7 +88,7 @@ def check_int(name: str, value, minimum: int = 1) -> int:
     return int(value)
 
 
-class Planner:
+class Planner(abc.ABC):
     """Base of the sampling planners: K sequences over horizon H, scored by an objective.
 
     ``seed`` fixes the sampling stream, so the same state and seed give the same decision.
@@ -124,7 +125,7 @@ class Planner:
         self.generator.manual_seed(check_int("seed", seed, minimum=0))
         self.reset()
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027 - a hook: planners without memory need nothing
         """Forget what the previous decision left behind (called at each episode start)."""
 
     def check_action_space(self, action_space) -> None:
@@ -138,8 +139,9 @@ class Planner:
         info.plan_ms = 1000.0 * (time.perf_counter() - start)
         return info.chosen[0].astype(np.float64), info
 
-    def _plan(self, state) -> PlanInfo:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def _plan(self, state) -> PlanInfo:
+        """One decision's work (each planner's algorithm); `plan` times it."""
 
     def evaluate(self, state, sequences: torch.Tensor):
         """J_r, J_c and the objective score ``[K]`` of CPU sequences ``[K, H, A]``, plus the
