@@ -54,7 +54,7 @@ from course_lib.models.ensemble import EnsembleNet
 from course_lib.models.model import DynamicsModel
 from course_lib.models.network import ACTIVATIONS, INITS, DynamicsNet, ModelConfig
 from course_lib.models.scaler import Standardizer
-from course_lib.models.training import LearningCurve, multi_step_error
+from course_lib.models.training import LearningCurve, multi_step_error, train_epoch
 
 __all__ = [
     "ACTIVATIONS",
@@ -70,5 +70,6 @@ __all__ = [
     "Transitions",
     "collect_random",
     "multi_step_error",
+    "train_epoch",
     "split_indices",
 ]

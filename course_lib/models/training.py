@@ -10,6 +10,7 @@ epochs, and record train and test loss after every epoch (Figures 23-26).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -175,6 +176,7 @@ def fit(model, data, epochs: int | None = None, warm_start: bool = True, progres
     gen = torch.Generator().manual_seed(seed * 1_000_003 + model.n_fits)
     model.n_fits += 1
     n, e_members, batch = len(train_idx), model.n_members, cfg.batch_size
+    boot = None
     if e_members > 1:
         boot = (torch.randint(n, (e_members, n), generator=gen) if cfg.bootstrap
                 else torch.arange(n).expand(e_members, n))
@@ -184,31 +186,12 @@ def fit(model, data, epochs: int | None = None, warm_start: bool = True, progres
         (t.next_states[test_idx] - t.states[test_idx]).astype(np.float64) ** 2)))
 
     bar = tqdm(range(epochs), desc="fit", disable=not progress, leave=False)
+    loss_fn = functools.partial(_elementwise_loss, model, pos_weight=pos_weight)
     for epoch in bar:
         start = time.perf_counter()
-        model.net.train()
-        if e_members == 1:
-            perm = torch.randperm(n, generator=gen).to(device)
-        else:  # each member's bootstrap rows, each in its own random order: [E, n]
-            order = torch.argsort(torch.rand(e_members, n, generator=gen), dim=1)
-            perm = boot.gather(1, order).to(device)
-        if e_members == 1:  # one gather per epoch, then contiguous slices (views)
-            xp, yp = x_train[perm], y_train[perm]
-        col_sum = torch.zeros(y_train.shape[1], device=device, dtype=torch.float64)
-        for b in range(0, n, batch):
-            if e_members == 1:
-                xb, yb = xp[b:b + batch], yp[b:b + batch]
-            else:  # [E, B] rows per batch: an E-fold copy of the data is never made
-                rows = perm[:, b:b + batch]
-                xb, yb = x_train[rows], y_train[rows]
-            elem = _elementwise_loss(model, model.net(xb), yb, pos_weight)
-            # an ensemble's loss is the sum of its members' mean losses
-            loss = elem.mean() if e_members == 1 else elem.mean(dim=(1, 2)).sum()
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            col_sum += elem.detach().reshape(-1, elem.shape[-1]).sum(0)
-        train_cols = (col_sum / (n * e_members)).cpu().numpy()
+        col_loss = train_epoch(model.net, optimizer, x_train, y_train, batch, gen, loss_fn,
+                               boot=boot)
+        train_cols = col_loss.cpu().numpy()
         mid = time.perf_counter()
         test = evaluate(model, x_test, y_test, unsafe_test, pos_weight)
         curve.train_s += mid - start
@@ -218,6 +201,42 @@ def fit(model, data, epochs: int | None = None, warm_start: bool = True, progres
     bar.close()
     model.net.eval()
     return curve
+
+
+def train_epoch(net, optimizer, x: torch.Tensor, y: torch.Tensor, batch_size: int,
+                generator: torch.Generator, elementwise_loss=None, boot=None) -> torch.Tensor:
+    """One epoch of mini-batch training (thesis 2.5): a fresh random order of the rows,
+    contiguous mini-batches sliced from one permuted tensor, and for each batch
+    zero_grad / backward / step. Returns the mean loss per target column ``[D]``.
+
+    ``elementwise_loss(pred, target)`` defaults to the squared error. For an ensemble,
+    ``boot`` ``[E, n]`` holds each member's bootstrap rows; each member visits them in its
+    own order and the loss is the sum of the members' mean losses.
+    """
+    if elementwise_loss is None:
+        elementwise_loss = lambda pred, target: (pred - target).square()  # noqa: E731
+    n, device = x.shape[0], x.device
+    net.train()
+    if boot is None:  # one gather per epoch, then contiguous slices (views)
+        perm = torch.randperm(n, generator=generator).to(device)
+        xp, yp = x[perm], y[perm]
+    else:  # [E, B] rows per batch: an E-fold copy of the data is never made
+        order = torch.argsort(torch.rand(boot.shape[0], n, generator=generator), dim=1)
+        perm = boot.gather(1, order).to(device)
+    col_sum = torch.zeros(y.shape[1], device=device, dtype=torch.float64)
+    for b in range(0, n, batch_size):
+        if boot is None:
+            xb, yb = xp[b:b + batch_size], yp[b:b + batch_size]
+        else:
+            rows = perm[:, b:b + batch_size]
+            xb, yb = x[rows], y[rows]
+        elem = elementwise_loss(net(xb), yb)
+        loss = elem.mean() if boot is None else elem.mean(dim=(1, 2)).sum()
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        col_sum += elem.detach().reshape(-1, elem.shape[-1]).sum(0)
+    return col_sum / (n * (1 if boot is None else boot.shape[0]))
 
 
 def _record(curve: LearningCurve, epoch: int, train: tuple, test: dict) -> None:

@@ -2,9 +2,7 @@
 mini-batch epoch of `course_lib.models.training.fit` (MSE loss, one random order per epoch,
 contiguous slices, zero_grad / backward / step)."""
 
-import torch
-
-from course_lib.models import DynamicsNet
+from course_lib.models import DynamicsNet, training
 
 __all__ = ["DynamicsNetwork", "train_epoch"]
 
@@ -17,18 +15,5 @@ class DynamicsNetwork(DynamicsNet):
 
 
 def train_epoch(net, optimizer, x, y, batch_size, generator):
-    # the inner loop of training.fit for a single network and the "mse" loss
-    n = len(x)
-    net.train()
-    perm = torch.randperm(n, generator=generator).to(x.device)
-    xp, yp = x[perm], y[perm]
-    col_sum = torch.zeros(y.shape[1], dtype=torch.float64, device=x.device)
-    for b in range(0, n, batch_size):
-        xb, yb = xp[b:b + batch_size], yp[b:b + batch_size]
-        elem = (net(xb) - yb).square()
-        loss = elem.mean()
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-        col_sum += elem.detach().sum(0)
-    return float((col_sum / n).mean())
+    # the library's epoch (the one `training.fit` runs), with its default squared error
+    return float(training.train_epoch(net, optimizer, x, y, batch_size, generator).mean())
