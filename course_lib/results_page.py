@@ -67,6 +67,7 @@ def build_page(runs_dir, out_md, figures_dir, commands: str = "") -> Path:
     """Write the results page from the runs in ``runs_dir``; returns its path."""
     root, out_md, figs = Path(runs_dir), Path(out_md), Path(figures_dir)
     methods = {label: _runs(root, rf"car_{key}_s\d+") for key, label in PLANNER_NAMES.items()}
+    methods["MPC-RS, thesis preset"] = _runs(root, r"car_thesis_rs_s\d+")
     # Only finished runs (summary.json is written last): a run in progress would enter the
     # table at whatever iteration it has reached.
     methods = {k: [r for r in v if (r / "summary.json").exists() and _has_eval(r)]
@@ -87,6 +88,10 @@ def build_page(runs_dir, out_md, figures_dir, commands: str = "") -> Path:
               "iteration. Env steps: what each run collected (evaluation episodes not counted).",
               "",
               results_table(methods, random_runs=all_mpc), ""]
+    probes = [r for r in _runs(root, r"probe_.+") if (r / "summary.json").exists()]
+    if probes:
+        parts += ["### Probes beyond the presets (issue 10's levers; single seeds)", "",
+                  _probe_table(probes), ""]
     if trpo:
         t = trpo_window(trpo[0])
         parts += [f"TRPO (unconstrained, seed 0): over its last {t['episodes']} episodes, at "
@@ -106,6 +111,22 @@ def build_page(runs_dir, out_md, figures_dir, commands: str = "") -> Path:
         parts += ["## Commands that made the runs", "", "```bash", commands.strip(), "```", ""]
     atomic_write_text(out_md, "\n".join(parts) + "\n")
     return out_md
+
+
+PROBE_KEYS = ("action_repeat", "planner", "horizon", "samples", "cem_iterations", "elites",
+              "cost_head", "cost_pos_weight", "random_episodes", "iterations")
+
+
+def _probe_table(runs) -> str:
+    lines = ["| run | settings | env steps | return | cost | goals | episodes |",
+             "|---|---|---|---|---|---|---|"]
+    for run in runs:
+        cfg = load_json(run / "config.json")
+        settings = ", ".join(f"{k}={cfg[k]}" for k in PROBE_KEYS if k in cfg)
+        f = final_eval(run)
+        lines.append(f"| {run.name} | {settings} | {f['env_steps']:,} | {f['ep_return']:.2f} | "
+                     f"{f['ep_cost']:.2f} | {f['goals']:.2f} | {f['episodes']} |")
+    return "\n".join(lines)
 
 
 def _has_eval(run: Path) -> bool:

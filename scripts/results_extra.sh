@@ -16,3 +16,11 @@ if [ ! -f "$out/summary.json" ]; then
     --out "$out" $resume > "$ROOT/car_rs_alg3_s0.log" 2>&1
 fi
 [ -f "$ROOT/lr_sweep.json" ] || $PY scripts/lr_sweep.py --out "$ROOT/lr_sweep.json"
+# The thesis preset itself (3 x 500 network, 200 episodes per iteration, 50 evaluation
+# episodes): one iteration here; extend later with --resume --iterations N.
+out=$ROOT/car_thesis_rs_s0
+if [ ! -f "$out/summary.json" ]; then
+  resume=""; [ -f "$out/config.json" ] && resume="--resume"
+  $PY -m course_lib train --env course_lib/SafeCarGoal1-v0 --preset thesis --iterations 1 \
+    --threads 1 --no-progress --seed 0 --out "$out" $resume > "$ROOT/car_thesis_rs_s0.log" 2>&1
+fi
