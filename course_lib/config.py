@@ -1,10 +1,19 @@
-"""Run modes (COURSE_LIB_MODE) and small validation helpers shared across the library."""
+"""Run modes (COURSE_LIB_MODE) and small validation helpers shared across the library.
+
+* ``interactive`` (default): a student in JupyterLab; lesson sizes of about a minute a cell,
+  live widgets.
+* ``batch``: the same sizes, run head-less (papermill, nbconvert): every widget runs its
+  function once with its defaults and nothing waits for a browser. (Headless notebook
+  clients can hang on live widgets, a known nbclient limitation.)
+* ``ci``: tiny budgets so every notebook runs in seconds under test; widgets run once.
+* ``grade``: the graders' fixed sizes; never inherits a notebook's budget.
+"""
 
 from __future__ import annotations
 
 import os
 
-MODES = ("interactive", "ci", "grade")
+MODES = ("interactive", "batch", "ci", "grade")
 
 
 def mode() -> str:
