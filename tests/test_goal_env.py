@@ -117,9 +117,13 @@ def test_goal_bonus_and_replacement(car):
     goal = car.goal_position
     car.place_robot(goal + [0.05, 0.0], yaw=0.0)
     before = np.linalg.norm(car.robot_pos - goal)
-    _, reward, _, _, _, info = car.step([0.0, 0.0])
+    obs, reward, _, _, _, info = car.step([0.0, 0.0])
     assert info["goal_met"]
     new_goal = car.goal_position
+    # The goal lidar already sees the new goal in the same step's observation.
+    d_new = np.linalg.norm(new_goal - car.robot_pos)
+    assert obs[car.obs_layout["goal_lidar"]].max() == pytest.approx(max(0, 3 - d_new) / 3,
+                                                                     abs=2e-3)
     assert not np.allclose(new_goal, goal)
     assert reward == pytest.approx(1.0 + before - np.linalg.norm(car.robot_pos - goal), abs=1e-9)
     # The new goal keeps out of the robot where it now is, and of every hazard.

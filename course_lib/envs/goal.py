@@ -184,6 +184,7 @@ class GoalEnv(CMDPEnv):
         for adr, xy in zip(self._vase_qadr, layout["vase"], strict=True):
             d.qpos[adr:adr + 2] = xy
         mujoco.mj_forward(self.model, d)
+        self._sync_objects()
         self._last_dist = self._goal_distance()
         self._steps = 0
         self._ready = True
@@ -244,6 +245,13 @@ class GoalEnv(CMDPEnv):
             raise PlacementError("could not find a free place for the new goal")
         self._goal[:] = p
         self.data.mocap_pos[self._goal_mocap, :2] = p
+        self._sync_objects()
+
+    def _sync_objects(self) -> None:
+        """Copy the goal and hazard positions into the lidar's object table (they move only
+        at reset, restore and goal re-placement, so the step does not redo it)."""
+        self._objects[0] = self._goal
+        self._objects[1:1 + self.n_hazards] = self._hazards
 
     def _observe(self) -> np.ndarray:
         sd, obs = self.data.sensordata, self._obs
@@ -252,11 +260,9 @@ class GoalEnv(CMDPEnv):
         for src, dst in self._quat_sensors:
             mujoco.mju_quat2Mat(self._quat_mat, sd[src])
             obs[dst] = self._quat_mat
-        objects = self._objects
-        objects[0] = self._goal
-        objects[1:1 + self.n_hazards] = self._hazards
+        objects = self._objects  # goal and hazard rows are kept by _sync_objects
         q = self.data.qpos
-        for i, adr in enumerate(self._vase_qadr):
+        for i, adr in enumerate(self._vase_qadr):  # vases are pushed around: every step
             objects[1 + self.n_hazards + i] = q[adr:adr + 2]
         pseudo_lidar(objects, self._robot_xpos, self._robot_xmat3, self._groups, out=self._lidar)
         return obs.copy()
@@ -312,6 +318,7 @@ class GoalEnv(CMDPEnv):
         self.data.sensordata[:] = snap.sensordata
         self._goal[:] = snap.goal
         self._hazards[:] = snap.hazards
+        self._sync_objects()
         self._last_dist, self._steps, self._ready = snap.last_dist, snap.steps, snap.ready
         self._rng.bit_generator.state = snap.rng_state
         self._obs[:] = snap.obs
