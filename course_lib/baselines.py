@@ -19,7 +19,13 @@ import gymnasium
 import numpy as np
 
 from course_lib.config import check_positive
-from course_lib.mpc.runfolder import COLUMNS, atomic_write_json, atomic_write_text, read_progress
+from course_lib.mpc.runfolder import (
+    COLUMNS,
+    atomic_write_json,
+    atomic_write_text,
+    read_progress,
+    run_lock,
+)
 
 
 @dataclass
@@ -57,6 +63,11 @@ def _require_sb3():
 
 def train_trpo(out_dir, config: TRPOConfig | None = None, *, progress: bool = True) -> Path:
     """Train (or resume) TRPO into ``out_dir``; returns the folder."""
+    with run_lock(out_dir):
+        return _train_trpo(out_dir, config, progress)
+
+
+def _train_trpo(out_dir, config: TRPOConfig | None, progress: bool) -> Path:
     TRPO, BaseCallback = _require_sb3()
     from stable_baselines3.common.vec_env import DummyVecEnv
 

@@ -150,3 +150,18 @@ def test_evaluate_reports_return_and_cost(tmp_path):
         evaluate(tmp_path / "run", episodes=0)
     with pytest.raises(ValueError, match="iteration"):
         evaluate(tmp_path / "run", iteration=5)
+
+
+def test_a_run_folder_in_use_is_refused_and_a_stale_lock_taken_over(tmp_path):
+    import os
+
+    from course_lib.mpc.runfolder import run_lock
+
+    with run_lock(tmp_path):
+        with pytest.raises(FileExistsError, match=f"in use by process {os.getpid()}"):
+            with run_lock(tmp_path):
+                pass
+    (tmp_path / ".lock").write_text("999999999")  # a process that does not exist
+    with run_lock(tmp_path):
+        assert (tmp_path / ".lock").read_text() == str(os.getpid())
+    assert not (tmp_path / ".lock").exists()

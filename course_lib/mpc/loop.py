@@ -23,7 +23,7 @@ import numpy as np
 import course_lib
 from course_lib.mpc.agent import ActionRepeat, MPCAgent, RandomAgent, run_episode
 from course_lib.mpc.config import RunConfig
-from course_lib.mpc.runfolder import PHASES, RunFolder, atomic_write_json
+from course_lib.mpc.runfolder import PHASES, RunFolder, atomic_write_json, run_lock
 
 NAN = float("nan")
 
@@ -234,7 +234,8 @@ def train(config: RunConfig | None = None, out="runs/run", *, resume: bool = Fal
     if config.threads is not None:  # small planning batches: fewer threads can be faster
         torch.set_num_threads(config.threads)
     try:
-        return _Session(folder, config, log).run()
+        with run_lock(folder.path):
+            return _Session(folder, config, log).run()
     finally:
         torch.set_num_threads(before)
 

@@ -19,6 +19,7 @@ exactly where it stopped (only the episode or fit in flight is redone).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -62,6 +63,46 @@ def atomic_write_json(path, obj) -> None:
 
 def atomic_savez(path, **arrays) -> None:
     _atomic(Path(path), lambda f: np.savez(f, **arrays))
+
+
+@contextlib.contextmanager
+def run_lock(path):
+    """Hold ``path/.lock`` while a process writes the run: a second process on the same
+    folder would interleave episodes and checkpoints. A lock left by a dead process (a kill)
+    is taken over; one held by a live process raises FileExistsError naming its pid."""
+    lock = Path(path) / ".lock"
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text().strip() or 0)
+            except (OSError, ValueError):
+                pid = 0
+            if pid and _alive(pid):
+                raise FileExistsError(f"{path}: this run folder is in use by process {pid}") \
+                    from None
+            lock.unlink(missing_ok=True)  # stale: its process is gone
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(str(os.getpid()))
+        try:
+            yield
+        finally:
+            lock.unlink(missing_ok=True)
+        return
+    raise FileExistsError(f"{path}: could not take the run folder's lock")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 class RunFolder:
