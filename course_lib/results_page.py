@@ -88,6 +88,7 @@ def build_page(runs_dir, out_md, figures_dir, commands: str = "") -> Path:
               "iteration. Env steps: what each run collected (evaluation episodes not counted).",
               "",
               results_table(methods, random_runs=all_mpc), ""]
+    parts += _target_lines(methods, all_mpc)
     probes = [r for r in _runs(root, r"probe_.+") if (r / "summary.json").exists()]
     if probes:
         parts += ["### Probes beyond the presets (issue 10's levers; single seeds)", "",
@@ -127,6 +128,32 @@ def _probe_table(runs) -> str:
         lines.append(f"| {run.name} | {settings} | {f['env_steps']:,} | {f['ep_return']:.2f} | "
                      f"{f['ep_cost']:.2f} | {f['goals']:.2f} | {f['episodes']} |")
     return "\n".join(lines)
+
+
+def _target_lines(methods, all_mpc) -> list[str]:
+    """The fast-preset target of issue 7, checked against the table, and what the
+    thesis-preset row is."""
+    import numpy as np
+
+    out = []
+    rs = methods.get("MPC-RS") or []
+    rnd = [r for run in all_mpc for r in random_episodes(run)]
+    if rs and rnd:
+        goals = float(np.mean([final_eval(r)["goals"] for r in rs]))
+        cost = float(np.mean([final_eval(r)["ep_cost"] for r in rs]))
+        rnd_cost = float(np.mean([r["ep_cost"] for r in rnd]))
+        met = goals >= 2 and cost <= rnd_cost / 2
+        out += [f"Target for MPC-RS with the fast preset (at least 2 goals per episode and at most "
+                f"half the random cost, {rnd_cost / 2:.1f}): {'met' if met else 'not met'}; it "
+                f"reaches {goals:.2f} goals at cost {cost:.1f}.", ""]
+    for run in methods.get("MPC-RS, thesis preset") or []:
+        cfg = load_json(run / "config.json")
+        f = final_eval(run)
+        out += [f"The thesis-preset row ({run.name}) is {cfg['iterations']} iteration(s) of "
+                f"{cfg['random_episodes']} random episodes and a {'x'.join(map(str, cfg['hidden_sizes']))} "
+                f"network trained for {cfg['epochs']} epochs, evaluated over {f['episodes']} episodes.",
+                ""]
+    return out
 
 
 def _has_eval(run: Path) -> bool:
