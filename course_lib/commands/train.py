@@ -45,6 +45,8 @@ def _convert(name: str, text: str):
             return value
         if "tuple" in hint:
             return tuple(int(v) for v in text.replace(" ", "").split(",") if v)
+        if "list" in hint and text.lstrip().startswith("["):
+            return list(json.loads(text))
         if "bool" in hint:
             if text.lower() in ("1", "true", "yes", "on"):
                 return True

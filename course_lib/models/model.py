@@ -15,7 +15,7 @@ from torch import nn
 from course_lib.config import check_positive
 from course_lib.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from course_lib.models.ensemble import EnsembleNet
-from course_lib.models.network import DynamicsNet, ModelConfig, resolve_device
+from course_lib.models.network import DynamicsNet, ModelConfig, SplitNet, resolve_device
 from course_lib.models.scaler import Standardizer
 from course_lib.protocols import Prediction
 
@@ -41,10 +41,30 @@ class DynamicsModel(nn.Module):
         self.n_members = self.config.ensemble_size
         in_dim, out_dim = self.state_dim + self.action_dim, self.state_dim + 2
         c = self.config
-        if self.n_members == 1:
-            self.net = DynamicsNet(in_dim, out_dim, c.hidden_sizes, c.activation)
+        def build(out: int) -> nn.Module:
+            if self.n_members == 1:
+                return DynamicsNet(in_dim, out, c.hidden_sizes, c.activation)
+            return EnsembleNet(self.n_members, in_dim, out, c.hidden_sizes, c.activation)
+
+        if c.separate_reward or c.separate_cost:  # reward and/or cost from their own nets
+            own = int(c.separate_reward) + int(c.separate_cost)
+            self.net = SplitNet(build(out_dim - own), build(1) if c.separate_reward else None,
+                                build(1) if c.separate_cost else None)
         else:
-            self.net = EnsembleNet(self.n_members, in_dim, out_dim, c.hidden_sizes, c.activation)
+            self.net = build(out_dim)
+        # cost_input="next_state": c_t = g(s_{t+1}) from a network of its own
+        self.cost_net = None
+        if c.cost_input == "next_state":
+            feats = c.cost_features if c.cost_features is not None else range(self.state_dim)
+            idx = torch.as_tensor(list(feats), dtype=torch.long)
+            if int(idx.max()) >= self.state_dim:
+                raise ValueError(f"cost_features: got index {int(idx.max())}, expected indices "
+                                 f"below state_dim = {self.state_dim}")
+            self.register_buffer("cost_idx", idx)
+            self.cost_net = (DynamicsNet(len(idx), 1, c.hidden_sizes, c.activation)
+                             if self.n_members == 1 else
+                             EnsembleNet(self.n_members, len(idx), 1, c.hidden_sizes,
+                                         c.activation))
         self.input_scaler = Standardizer(in_dim)
         self.target_scaler = Standardizer(out_dim)
         self.n_fits = 0  # how many times `fit` ran (part of each fit's batch-order seed)
@@ -70,9 +90,11 @@ class DynamicsModel(nn.Module):
         """Fresh weights from ``config.init`` and ``config.seed`` (same seed, same weights)."""
         g = torch.Generator().manual_seed(self.config.seed)
         device = self.input_scaler.mean.device
-        self.net.to("cpu")
-        self.net.reset_parameters(self.config.init, g, self.config.init_std)
-        self.net.to(device)
+        for net in (self.net, self.cost_net):
+            if net is not None:
+                net.to("cpu")
+                net.reset_parameters(self.config.init, g, self.config.init_std)
+                net.to(device)
 
     def __repr__(self) -> str:
         c = self.config
@@ -108,6 +130,14 @@ class DynamicsModel(nn.Module):
                              f"{tuple(actions.shape[:-1])} differ")
         return states, actions
 
+    def cost_inputs(self, next_states: torch.Tensor) -> torch.Tensor:
+        """Raw next states -> the standardised entries the next-state cost net reads."""
+        idx = self.cost_idx
+        mean, std = self.input_scaler.mean[idx], self.input_scaler.std[idx]
+        if self.config.cost_rotations:  # one scale for every bin, so a rotation is exact
+            mean, std = mean.mean(), std.mean()
+        return (next_states[..., idx] - mean) / std
+
     def forward_standardized(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Raw (s, a) -> the network's standardised outputs (with autograd; used by fit)."""
         x = self.input_scaler.transform(torch.cat([states, actions], dim=-1))
@@ -127,14 +157,18 @@ class DynamicsModel(nn.Module):
         s = self.state_dim
         next_states = states + out[..., :s]  # eq. 5: s_{t+1} = s_t + f_theta(s_t, a_t)
         costs = out[..., s + 1]
+        if self.cost_net is not None:  # c_t = g(s_{t+1}) on the predicted next state
+            z = self.cost_net(self.cost_inputs(next_states))[..., 0]
+            costs = z if self.classifier else z * self.target_scaler.inverse_scale[-1] + \
+                self.target_scaler.mean[-1]
         if self.classifier:
             costs = torch.sigmoid(costs)
         return Prediction(next_states, out[..., s], costs)
 
     def predict_numpy(self, states, actions):
         """Numpy in, numpy out (float32), for lessons: [S] or [N, S] states, [A] or [N, A]."""
-        s = np.asarray(states, dtype=np.float32)
-        a = np.asarray(actions, dtype=np.float32)
+        s = np.array(states, dtype=np.float32)  # a copy: torch wants writable memory
+        a = np.array(actions, dtype=np.float32)
         single = s.ndim == 1
         s, a = np.atleast_2d(s), np.atleast_2d(a)
         for name, arr in (("states", s), ("actions", a)):
@@ -166,6 +200,8 @@ class DynamicsModel(nn.Module):
         single = DynamicsModel(self.state_dim, self.action_dim,
                                self.config.replace(ensemble_size=1), device=self.device)
         single.net = self.net.member(e)
+        if self.cost_net is not None:
+            single.cost_net = self.cost_net.member(e)
         single.input_scaler.load_state_dict(self.input_scaler.state_dict())
         single.target_scaler.load_state_dict(self.target_scaler.state_dict())
         return single

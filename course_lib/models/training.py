@@ -84,6 +84,39 @@ def as_transitions(data) -> Transitions:
                      "a dict or a tuple (states, actions, next_states, rewards, costs)")
 
 
+def near_miss_costs(costs: np.ndarray, episodes: np.ndarray, lookahead: int) -> np.ndarray:
+    """Cost targets widened in time: row t gets max(c_t, ..., c_{t+n}) over the rows of its
+    own episode (rows are consecutive steps, oldest first, as a `ReplayBuffer` stores them).
+
+    With ``lookahead = 0`` the costs come back unchanged. ``costs`` and ``episodes`` are
+    ``[T]``; returns float32 ``[T]``.
+    """
+    costs = np.asarray(costs, dtype=np.float32)
+    out = costs.copy()
+    episodes = np.asarray(episodes)
+    for k in range(1, int(lookahead) + 1):
+        same = episodes[k:] == episodes[:-k]       # t and t+k belong to one episode
+        np.maximum(out[:-k], np.where(same, costs[k:], 0.0), out=out[:-k])
+    return out
+
+
+def onpolicy_rows(train_idx: np.ndarray, iterations: np.ndarray, repeat: int) -> np.ndarray:
+    """The training rows with every MPC row (iteration >= 2) listed ``repeat`` times."""
+    if repeat <= 1:
+        return train_idx
+    mpc = train_idx[np.asarray(iterations)[train_idx] >= 2]
+    return np.concatenate([train_idx, np.repeat(mpc, repeat - 1)])
+
+
+def rotated(x: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+    """Each row's entries rolled by its own random number of positions (a circular lidar
+    turned around the robot); ``x`` is ``[N, F]``."""
+    n, width = x.shape
+    shift = torch.randint(width, (n, 1), generator=generator).to(x.device)
+    cols = (torch.arange(width, device=x.device).unsqueeze(0) + shift) % width
+    return x.gather(1, cols)
+
+
 def _check_data(model, t: Transitions) -> None:
     n = len(t.rewards)
     shapes = {"states": (n, model.state_dim), "actions": (n, model.action_dim),
@@ -113,8 +146,8 @@ def _elementwise_loss(model, pred: torch.Tensor, target: torch.Tensor, pos_weigh
     return elem
 
 
-def _make_optimizer(model):
-    c, params = model.config, model.net.parameters()
+def _make_optimizer(model, net=None):
+    c, params = model.config, (model.net if net is None else net).parameters()
     if c.optimizer == "adam":
         return torch.optim.Adam(params, lr=c.lr, weight_decay=c.weight_decay)
     if c.optimizer == "sgd":
@@ -136,6 +169,9 @@ def fit(model, data, epochs: int | None = None, warm_start: bool = True, progres
     statistics of the training split. Each epoch visits the training rows in a fresh
     random order, in contiguous mini-batches sliced from one permuted tensor. Ensemble
     members each see their own bootstrap resample (their [E, B] rows gathered per batch).
+    ``config.cost_lookahead`` turns the cost target into the near-miss label of
+    `near_miss_costs` (test precision / recall are then measured against it too);
+    ``config.onpolicy_repeat`` repeats the MPC rows of the training split (`onpolicy_rows`).
     Same seed, same data -> same weights, split and curve.
     """
     from tqdm.auto import tqdm
@@ -150,7 +186,8 @@ def fit(model, data, epochs: int | None = None, warm_start: bool = True, progres
     s_dim, device = model.state_dim, model.device
 
     x = np.concatenate([t.states, t.actions], axis=1).astype(np.float32)
-    cost_target = (t.costs > 0).astype(np.float32) if model.classifier else t.costs
+    costs = near_miss_costs(t.costs, t.episodes, cfg.cost_lookahead)  # = t.costs for n = 0
+    cost_target = (costs > 0).astype(np.float32) if model.classifier else costs
     y = np.concatenate([t.next_states - t.states, t.rewards[:, None], cost_target[:, None]],
                        axis=1).astype(np.float32)
     model.input_scaler.fit(x[train_idx])
@@ -164,12 +201,19 @@ def fit(model, data, epochs: int | None = None, warm_start: bool = True, progres
         xs = model.input_scaler.transform(torch.from_numpy(x[idx]).to(device))
         return xs, model.target_scaler.transform(torch.from_numpy(y[idx]).to(device))
 
+    def cost_prepared(idx):  # the next-state cost net's inputs (None without one)
+        if model.cost_net is None:
+            return None
+        return model.cost_inputs(torch.from_numpy(np.asarray(t.next_states[idx])).to(device))
+
+    train_idx = onpolicy_rows(train_idx, t.iterations, cfg.onpolicy_repeat)
     x_train, y_train = prepared(train_idx)
     x_test, y_test = prepared(test_idx)
-    unsafe_test = torch.from_numpy(t.costs[test_idx] > 0).to(device)
+    xc_train, xc_test = cost_prepared(train_idx), cost_prepared(test_idx)
+    unsafe_test = torch.from_numpy(costs[test_idx] > 0).to(device)
     pos_weight = None
     if model.classifier:
-        n_pos = float((t.costs[train_idx] > 0).sum())
+        n_pos = float((costs[train_idx] > 0).sum())
         w = cfg.cost_pos_weight or (max(len(train_idx) - n_pos, 1.0) / max(n_pos, 1.0))
         pos_weight = torch.tensor(w, device=device)
 
@@ -181,6 +225,7 @@ def fit(model, data, epochs: int | None = None, warm_start: bool = True, progres
         boot = (torch.randint(n, (e_members, n), generator=gen) if cfg.bootstrap
                 else torch.arange(n).expand(e_members, n))
     optimizer = _make_optimizer(model)
+    cost_optimizer = None if model.cost_net is None else _make_optimizer(model, model.cost_net)
     curve = LearningCurve(n_train=n, n_test=len(test_idx), n_unsafe_test=int(unsafe_test.sum()))
     curve.baseline_rmse_state = float(np.sqrt(np.mean(
         (t.next_states[test_idx] - t.states[test_idx]).astype(np.float64) ** 2)))
@@ -192,14 +237,21 @@ def fit(model, data, epochs: int | None = None, warm_start: bool = True, progres
         col_loss = train_epoch(model.net, optimizer, x_train, y_train, batch, gen, loss_fn,
                                boot=boot)
         train_cols = col_loss.cpu().numpy()
+        if cost_optimizer is not None:  # g(s_{t+1}) learns the cost column on its own
+            xc = rotated(xc_train, gen) if cfg.cost_rotations else xc_train
+            train_cols[-1] = train_epoch(model.cost_net, cost_optimizer, xc,
+                                         y_train[:, -1:], batch, gen, loss_fn,
+                                         boot=boot).cpu().numpy()[-1]
         mid = time.perf_counter()
-        test = evaluate(model, x_test, y_test, unsafe_test, pos_weight)
+        test = evaluate(model, x_test, y_test, unsafe_test, pos_weight, xc_test)
         curve.train_s += mid - start
         curve.eval_s += time.perf_counter() - mid
         _record(curve, epoch + 1, _parts(train_cols, s_dim), test)
         bar.set_postfix(train=f"{curve.train_loss[-1]:.4f}", test=f"{curve.test_loss[-1]:.4f}")
     bar.close()
     model.net.eval()
+    if model.cost_net is not None:
+        model.cost_net.eval()
     return curve
 
 
@@ -249,13 +301,16 @@ def _record(curve: LearningCurve, epoch: int, train: tuple, test: dict) -> None:
 
 @torch.no_grad()
 def evaluate(model, x_z: torch.Tensor, y_z: torch.Tensor, unsafe: torch.Tensor,
-             pos_weight=None) -> dict:
+             pos_weight=None, xc_z: torch.Tensor | None = None) -> dict:
     """Test losses (standardised), RMSE in raw units and cost precision / recall.
 
     ``x_z``, ``y_z`` are standardised inputs and targets; for an ensemble the loss is the
-    members' mean and the RMSE is that of the members' mean prediction.
+    members' mean and the RMSE is that of the members' mean prediction. ``xc_z``: the
+    next-state cost net's inputs (its output then replaces the cost column).
     """
     model.net.eval()
+    if model.cost_net is not None:
+        model.cost_net.eval()
     s = model.state_dim
     col_loss = torch.zeros(y_z.shape[1], dtype=torch.float64, device=y_z.device)
     sq_err = torch.zeros(y_z.shape[1], dtype=torch.float64, device=y_z.device)
@@ -263,6 +318,8 @@ def evaluate(model, x_z: torch.Tensor, y_z: torch.Tensor, unsafe: torch.Tensor,
     for i in range(0, len(x_z), EVAL_CHUNK):
         xb, yb = x_z[i:i + EVAL_CHUNK], y_z[i:i + EVAL_CHUNK]
         out = model.net(xb)
+        if model.cost_net is not None:
+            out = torch.cat([out[..., :-1], model.cost_net(xc_z[i:i + EVAL_CHUNK])], dim=-1)
         elem = _elementwise_loss(model, out, yb.expand_as(out), pos_weight)
         col_loss += elem.reshape(-1, elem.shape[-1]).sum(0) / model.n_members
         mean_out = out.mean(0) if model.n_members > 1 else out

@@ -19,6 +19,8 @@ from course_lib import config as modes
 from course_lib.planners import PLANNERS, RULES, Objective
 
 PLANNER_NAMES = tuple(PLANNERS)
+SHIELDS = ("off", "random", "mpc", "both")
+SHIELD_SOURCES = ("model", "simulator")
 
 
 @dataclass
@@ -49,6 +51,14 @@ class RunConfig:
     cost_head: str = "regression"     # or "classifier" (class-weighted cross-entropy)
     cost_pos_weight: float | None = None
     ensemble_size: int = 1
+    separate_reward: bool = False     # the reward gets a network of its own
+    separate_cost: bool = False       # the cost gets a network of its own
+    cost_lookahead: int = 0           # near-miss cost label: any cost within n more steps
+    cost_input: str = "state_action"  # or next_state: c_t = g(s_{t+1}), a net of its own
+    cost_features: str | list | None = None  # next_state: the entries g reads (indices, or
+                                             # a key of the env's obs_layout)
+    cost_rotations: bool = False      # train g on every rotation of a lidar's bins
+    onpolicy_repeat: int = 1          # MPC rows repeated this often in training
     model_extra: dict = field(default_factory=dict)
     # the planner (1.4-1.5) and its objective
     planner: str = "rs"               # rs (Algorithm 1), cem (Algorithm 2), rce (robust CEM)
@@ -65,6 +75,12 @@ class RunConfig:
     cost_penalty: float = 1.0         # lambda
     cost_threshold: float = 0.0       # d, over the horizon (feasibility rule, robust CEM)
     worst_case: bool | None = None    # max cost over ensemble members; None: rce yes, else no
+    disagreement_penalty: float = 0.0  # beta: J_c + beta * spread of J_c over members
+    # the shield of thesis 1.6 in the loop: off, random (iteration 1's exploration, with
+    # the simulator), mpc (MPC actions checked by the learned model) or both
+    shield: str = "off"
+    shield_source: str = "model"      # for MPC: model (learned) or simulator (privileged)
+    shield_lookahead: int = 3         # k decisions each candidate is held for
     # running
     device: str = "cpu"
     threads: int | None = None        # torch CPU threads for the run; None: torch's default
@@ -80,7 +96,8 @@ class RunConfig:
         ints = {"iterations": 1, "random_episodes": 1, "episodes_per_iteration": 0,
                 "eval_episodes": 0, "action_repeat": 1, "buffer_capacity": 1, "batch_size": 1,
                 "epochs": 1, "ensemble_size": 1, "horizon": 1, "samples": 1, "elites": 1,
-                "cem_iterations": 1, "seed": 0}
+                "cem_iterations": 1, "seed": 0, "cost_lookahead": 0, "onpolicy_repeat": 1,
+                "shield_lookahead": 1}
         for name, low in ints.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
@@ -113,18 +130,48 @@ class RunConfig:
         if self.init_std is not None and (not isinstance(self.init_std, (int, float))
                                           or self.init_std <= 0):
             raise ValueError(f"init_std: got {self.init_std!r}, expected > 0 or None")
+        if self.shield not in SHIELDS:
+            raise ValueError(f"shield: got {self.shield!r}, expected one of {SHIELDS}")
+        if self.shield_source not in SHIELD_SOURCES:
+            raise ValueError(f"shield_source: got {self.shield_source!r}, expected one of "
+                             f"{SHIELD_SOURCES}")
         if self.return_mode not in (None, "mean", "best"):
             raise ValueError(f"return_mode: got {self.return_mode!r}, expected mean, best "
                              "or None")
         # The objective and the model check their own values; build them once to fail early.
         Objective(rule=self.objective, discount=self.discount, cost_penalty=self.cost_penalty,
-                  cost_threshold=self.cost_threshold)
+                  cost_threshold=self.cost_threshold, disagreement=self.disagreement_penalty)
         self.model_config()
 
-    def model_config(self):
-        """The chapter-2 settings as a `course_lib.models.ModelConfig`."""
+    def model_config(self, obs_layout: dict | None = None):
+        """The chapter-2 settings as a `course_lib.models.ModelConfig`.
+
+        ``obs_layout`` (the env's, name -> slice) resolves a named ``cost_features``; without
+        it a name is only checked for its form (the run's env resolves it).
+        """
         from course_lib.models import ModelConfig
 
+        features = self.cost_features
+        if isinstance(features, str):
+            if obs_layout is None:
+                features = None
+            elif features not in obs_layout:
+                raise ValueError(f"cost_features: got {features!r}, expected indices or one "
+                                 f"of the env's observation parts {sorted(obs_layout)}")
+            else:
+                part = obs_layout[features]
+                features = list(range(part.start, part.stop))
+            if self.cost_input != "next_state":
+                raise ValueError("cost_features: only used with cost_input='next_state'; got "
+                                 f"cost_input={self.cost_input!r}")
+
+        own = {"separate_reward", "separate_cost", "cost_lookahead", "cost_input",
+               "cost_features", "cost_rotations", "onpolicy_repeat", "hidden_sizes",
+               "activation", "lr", "batch_size", "epochs", "test_fraction", "cost_head",
+               "cost_pos_weight", "ensemble_size", "seed", "device"}
+        clash = sorted(set(self.model_extra) & own)
+        if clash:
+            raise ValueError(f"model_extra: {clash} are RunConfig fields; set them directly")
         unknown = sorted(set(self.model_extra) - {f.name for f in fields(ModelConfig)})
         if unknown:
             raise ValueError(f"model_extra: unknown keys {unknown}; expected ModelConfig fields")
@@ -133,6 +180,12 @@ class RunConfig:
             batch_size=self.batch_size, epochs=self.epochs, test_fraction=self.test_fraction,
             cost_head=self.cost_head, cost_pos_weight=self.cost_pos_weight,
             ensemble_size=self.ensemble_size, seed=self.seed, device=self.device,
+            separate_reward=self.separate_reward, separate_cost=self.separate_cost,
+            cost_lookahead=self.cost_lookahead,
+            onpolicy_repeat=self.onpolicy_repeat, cost_input=self.cost_input,
+            cost_features=None if features is None else tuple(features),
+            cost_rotations=self.cost_rotations and (features is not None
+                                                    or self.cost_features is None),
             **self.model_extra)
 
     def replace(self, **changes) -> RunConfig:
@@ -164,6 +217,27 @@ PRESETS: dict[str, dict] = {
              "eval_episodes": 2, "hidden_sizes": (200, 200, 200), "lr": 1e-3, "epochs": 20},
 }
 
+PRESETS["best"] = {
+    # Issue 10's study (docs/results.md): the best found on SafeCarGoal1. A planning step
+    # of 4 env steps and CEM over 10 of them; reward and cost each on a network of their
+    # own, the cost as a class-weighted classifier; 50 random episodes, then 5 rounds of
+    # 25 MPC episodes (200,000 env steps in all).
+    "action_repeat": 4, "planner": "cem", "horizon": 10, "samples": 400, "cem_iterations": 4,
+    "elites": 40, "cost_head": "classifier", "cost_pos_weight": 5.0, "separate_reward": True,
+    "separate_cost": True, "hidden_sizes": (200, 200, 200), "lr": 1e-3, "epochs": 20,
+    "random_episodes": 50, "iterations": 6, "episodes_per_iteration": 25,
+    "eval_episodes": 10, "threads": 1,
+}
+
+# Per-env refinements of a preset, applied before ``base`` and explicit overrides.
+ENV_REFINEMENTS: dict[str, dict[str, dict]] = {
+    "best": {
+        # the Point turns slowly: look further ahead (issue 10's note: H = 15)
+        "course_lib/SafePointGoal1-v0": {"horizon": 15},
+        "course_lib/SafePointGoal0-v0": {"horizon": 15},
+    },
+}
+
 # COURSE_LIB_MODE=ci: caps on a preset's budgets so every run takes seconds.
 CI_CAPS = {"iterations": 2, "random_episodes": 3, "episodes_per_iteration": 1,
            "eval_episodes": 1, "epochs": 3, "max_episode_steps": 60, "samples": 50}
@@ -183,6 +257,8 @@ def make_config(preset: str = "fast", mode: str | None = None, base: dict | None
     mode = modes.mode() if mode is None else mode
     values = RunConfig().to_dict()
     values.update(PRESETS[preset])
+    env_id = overrides.get("env_id", (base or {}).get("env_id", values["env_id"]))
+    values.update(ENV_REFINEMENTS.get(preset, {}).get(env_id, {}))
     values.update(base or {})
     if mode == "ci":
         for name, cap in CI_CAPS.items():

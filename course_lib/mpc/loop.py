@@ -34,11 +34,16 @@ def make_env(config: RunConfig):
     return ActionRepeat(env, config.action_repeat) if config.action_repeat > 1 else env
 
 
-def make_model(config: RunConfig, state_dim: int, action_dim: int):
-    """A fresh `DynamicsModel` with the run's chapter-2 settings."""
+def make_model(config: RunConfig, state_dim: int, action_dim: int, env=None):
+    """A fresh `DynamicsModel` with the run's chapter-2 settings (``env`` resolves a named
+    ``cost_features`` from its ``obs_layout``)."""
     from course_lib.models import DynamicsModel
 
-    return DynamicsModel(state_dim, action_dim, config.model_config())
+    layout = getattr(env, "obs_layout", None) if env is not None else None
+    if isinstance(config.cost_features, str) and layout is None:
+        raise ValueError(f"cost_features: got {config.cost_features!r}, but the env has no "
+                         "obs_layout to look it up in; give state indices instead")
+    return DynamicsModel(state_dim, action_dim, config.model_config(layout))
 
 
 def make_agent(config: RunConfig, model, action_space) -> MPCAgent:
@@ -53,7 +58,8 @@ def make_agent(config: RunConfig, model, action_space) -> MPCAgent:
         worst_case = None
     objective = Objective(rule=config.objective, discount=config.discount,
                           cost_penalty=config.cost_penalty,
-                          cost_threshold=config.cost_threshold, worst_case=bool(worst_case))
+                          cost_threshold=config.cost_threshold, worst_case=bool(worst_case),
+                          disagreement=config.disagreement_penalty)
     if config.planner in ("cem", "rce"):
         kwargs.update(n_elites=config.elites, n_iterations=config.cem_iterations,
                       alpha=config.alpha, init_std=config.init_std,
@@ -62,6 +68,28 @@ def make_agent(config: RunConfig, model, action_space) -> MPCAgent:
             kwargs["return_mode"] = config.return_mode
     planner = make_planner(config.planner, model, action_space, objective=objective, **kwargs)
     return MPCAgent(planner, action_space)
+
+
+def make_shield(config: RunConfig, env, model=None):
+    """The shield of thesis 1.6 for one phase: around random exploration (``model=None``:
+    the simulator looks ahead; the learned model does not exist yet) or around MPC (the
+    learned model, or with ``shield_source="simulator"`` the simulator, a privileged upper
+    bound). Candidates: the corners and centre of the action box (3 per dimension)."""
+    from course_lib.safety import ModelSource, Shield, SimulatorSource, grid_candidates
+
+    space = env.action_space
+    source = (SimulatorSource(env) if model is None or config.shield_source == "simulator"
+              else ModelSource(model))
+    return Shield(source, grid_candidates(space.low, space.high, per_dim=3),
+                  lookahead=config.shield_lookahead, low=space.low, high=space.high,
+                  seed=config.seed)
+
+
+def shielded(config: RunConfig, phase: str) -> bool:
+    """Whether ``phase`` (random, mpc or eval) runs behind the shield."""
+    if phase == "random":
+        return config.shield in ("random", "both")
+    return config.shield in ("mpc", "both")
 
 
 def episode_seed(seed: int, iteration: int, phase: str, index: int) -> int:
@@ -132,6 +160,11 @@ class _Session:
             agent = RandomAgent(self.env.action_space)
         else:
             agent = make_agent(cfg, model, self.env.action_space)
+        if shielded(cfg, phase):
+            from course_lib.safety import ShieldedAgent
+
+            shield = make_shield(cfg, self.env, None if phase == "random" else model)
+            agent = ShieldedAgent(shield, None if phase == "random" else agent)
         bar = tqdm(total=n, initial=done, desc=f"iteration {iteration} {phase}",
                    disable=not cfg.progress, leave=False)
         with bar:
@@ -163,7 +196,7 @@ class _Session:
         cfg = self.config
         if iteration == 1:
             space = self.env.observation_space, self.env.action_space
-            model = make_model(cfg, space[0].shape[0], space[1].shape[0])
+            model = make_model(cfg, space[0].shape[0], space[1].shape[0], self.env)
         else:
             model = self._model_at(iteration - 1)
         buffer = self._buffer()
@@ -265,6 +298,10 @@ def evaluate(run, episodes: int | None = None, iteration: int | None = None,
     model = DynamicsModel.load(folder.checkpoint_path(iteration), device=config.device)
     env = make_env(config)
     agent = make_agent(config, model, env.action_space)
+    if shielded(config, "eval"):
+        from course_lib.safety import ShieldedAgent
+
+        agent = ShieldedAgent(make_shield(config, env, model), agent)
     base = config.seed + 10_000 if seed is None else seed
     results = []
     for i in range(episodes):
@@ -319,4 +356,4 @@ def _write(line: str, log) -> None:
 
 
 __all__ = ["RunResult", "episode_seed", "evaluate", "make_agent", "make_env", "make_model",
-           "summarize", "train"]
+           "make_shield", "shielded", "summarize", "train"]

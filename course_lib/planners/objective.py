@@ -26,7 +26,9 @@ planner a bonus for going where the model knows least.
 
 With an ensemble of E members the totals are computed per member and then reduced:
 J_r by the mean over members, J_c by the mean or, with ``worst_case=True``, the maximum
-(the pessimistic member decides whether a plan is safe).
+(the pessimistic member decides whether a plan is safe). ``disagreement = beta > 0`` adds
+beta times the members' standard deviation of J_c: a plan the members disagree about
+counts as costlier than their mean says (beta = 1 is about "mean plus one sigma").
 """
 
 from __future__ import annotations
@@ -45,7 +47,8 @@ class Objective:
     ``discount`` is gamma in (0, 1]; ``cost_penalty`` is lambda >= 0 (rule ``"penalty"``);
     ``cost_threshold`` is d >= 0 (rule ``"feasibility"``); ``worst_case`` takes the
     largest cost over ensemble members instead of their mean; ``clip_costs`` treats
-    negative predicted costs as 0.
+    negative predicted costs as 0; ``disagreement`` (beta >= 0) adds beta times the
+    members' spread of J_c.
     """
 
     rule: str = "penalty"
@@ -54,6 +57,7 @@ class Objective:
     cost_threshold: float = 0.0
     worst_case: bool = False
     clip_costs: bool = True
+    disagreement: float = 0.0
 
     def __post_init__(self) -> None:
         if self.rule not in RULES:
@@ -65,6 +69,8 @@ class Objective:
         if not _is_number(self.cost_threshold) or self.cost_threshold < 0:
             raise ValueError(
                 f"cost_threshold: got {self.cost_threshold!r}, expected a number >= 0")
+        if not _is_number(self.disagreement) or self.disagreement < 0:
+            raise ValueError(f"disagreement: got {self.disagreement!r}, expected a number >= 0")
 
     def totals(self, rewards: torch.Tensor, costs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Reduce per-step predictions ``[E, K, H]`` to J_r and J_c per sequence, each ``[K]``."""
@@ -79,6 +85,8 @@ class Objective:
         member_costs = costs.sum(-1)                          # [E, K]
         returns = member_returns.mean(0)
         total_costs = member_costs.amax(0) if self.worst_case else member_costs.mean(0)
+        if self.disagreement > 0 and member_costs.shape[0] > 1:
+            total_costs = total_costs + self.disagreement * member_costs.std(0, unbiased=False)
         return returns, total_costs
 
     def score(self, returns: torch.Tensor, costs: torch.Tensor) -> torch.Tensor:

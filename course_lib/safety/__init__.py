@@ -41,7 +41,14 @@ from course_lib.safety.labels import (
     label_fractions,
     labels_from_hits,
 )
-from course_lib.safety.shield import ExplorationLog, Shield, ShieldStats, coverage, explore
+from course_lib.safety.shield import (
+    ExplorationLog,
+    Shield,
+    ShieldedAgent,
+    ShieldStats,
+    coverage,
+    explore,
+)
 from course_lib.safety.tabular import (
     TabularLabels,
     grid_labels,
@@ -60,6 +67,7 @@ __all__ = [
     "ModelSource",
     "Shield",
     "ShieldStats",
+    "ShieldedAgent",
     "SimulatorSource",
     "TabularLabels",
     "check_candidates",

@@ -39,7 +39,10 @@ def env_hazard_test(env) -> Callable[[object], bool] | None:
     Reads the geometry afresh on every call (a Goal env moves its hazards at reset). None
     when the env has no ``robot_pos`` / ``hazard_positions`` / hazard radius.
     """
-    if not all(hasattr(env, name) for name in ("robot_pos", "hazard_positions")) \
+    def has(name: str) -> bool:  # a property may refuse before reset(): it still exists
+        return any(name in vars(k) for k in type(env).__mro__) or hasattr(env, name)
+
+    if not all(has(name) for name in ("robot_pos", "hazard_positions")) \
             or _radii(env) is None:
         return None
 

@@ -93,6 +93,48 @@ class Shield:
         return self.candidates[self.safest_candidate(state)].copy()
 
 
+    def filter(self, action, state=None) -> np.ndarray:
+        """Let a chosen action (e.g. the MPC plan's first) through if its next state is
+        safe; otherwise the safest candidate from ``state`` (the shield around MPC)."""
+        action = np.asarray(action, dtype=np.float64).reshape(1, -1)
+        if getattr(self.source, "uses_env_state", False):
+            state = None
+        chosen = self.source.first_safe_successor(state, action, self.candidates,
+                                                  self.lookahead, self.epsilon)
+        self._decisions += 1
+        if chosen is not None:
+            return action[0].copy()
+        self._rejected += 1
+        self._fallbacks += 1
+        return self.candidates[self.safest_candidate(state)].copy()
+
+
+class ShieldedAgent:
+    """An agent whose every action passes through a `Shield` (random or MPC, thesis 1.6).
+
+    ``agent=None`` is shielded random exploration (`Shield.act`); otherwise the agent's
+    action is checked with `Shield.filter`. ``last_info`` passes through.
+    """
+
+    def __init__(self, shield: Shield, agent=None):
+        self.shield, self.agent = shield, agent
+
+    @property
+    def last_info(self):
+        return getattr(self.agent, "last_info", None)
+
+    def reset(self, seed: int | None = None) -> None:
+        if self.agent is not None:
+            self.agent.reset(seed=seed)
+        if seed is not None:
+            self.shield.rng = np.random.default_rng(seed)
+
+    def act(self, obs) -> np.ndarray:
+        if self.agent is None:
+            return self.shield.act(obs)
+        return self.shield.filter(self.agent.act(obs), obs)
+
+
 class ExplorationLog(NamedTuple):
     """What exploration produced: per-episode costs ``[n_episodes]``; per transition the
     observations ``[T, S]``, actions ``[T, A]``, next observations ``[T, S]``, rewards and

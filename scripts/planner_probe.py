@@ -1,0 +1,85 @@
+"""Evaluate one saved model under different planner settings (issue 10's planner levers).
+
+The model is fixed (a run folder's checkpoint); only the planner, its objective and the
+shield change, so the differences are the planner's alone. Appends one JSON line per
+condition to ``--out`` (resumable: conditions already there are skipped).
+
+    .venv/bin/python scripts/planner_probe.py runs/study/car_heads_s0 --iteration 1 \\
+        --episodes 3 --out runs/study/planner_probe.jsonl \\
+        --set cost_penalty=10 --set objective=feasibility,cost_threshold=0.5
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+
+def parse(text: str) -> dict:
+    out = {}
+    for item in text.split(","):
+        key, value = item.split("=")
+        out[key] = json.loads(value) if value[:1] in "0123456789-[{tf" and value not in (
+            "feasibility",) else value
+    return out
+
+
+def main() -> None:
+    from course_lib.models import DynamicsModel
+    from course_lib.mpc.agent import run_episode
+    from course_lib.mpc.loop import episode_seed, make_agent, make_env, make_shield, shielded
+    from course_lib.mpc.runfolder import RunFolder
+    from course_lib.safety import ShieldedAgent
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("run")
+    p.add_argument("--iteration", type=int, default=None)
+    p.add_argument("--episodes", type=int, default=3)
+    p.add_argument("--out", required=True)
+    p.add_argument("--set", action="append", default=[], help="k=v,k=v (one condition)")
+    p.add_argument("--threads", type=int, default=1)
+    args = p.parse_args()
+    torch.set_num_threads(args.threads)
+    folder = RunFolder.open(args.run)
+    base = folder.config()
+    iteration = args.iteration or folder.latest_checkpoint()[0]
+    model = DynamicsModel.load(folder.checkpoint_path(iteration), device="cpu")
+    out = Path(args.out)
+    done = set()
+    if out.exists():
+        done = {(r["run"], r["iteration"], json.dumps(r["set"], sort_keys=True))
+                for r in map(json.loads, out.read_text().splitlines())}
+    for text in args.set or [""]:
+        changes = parse(text) if text else {}
+        key = (str(args.run), iteration, json.dumps(changes, sort_keys=True))
+        if key in done:
+            continue
+        cfg = base.replace(**changes)
+        env = make_env(cfg)
+        agent = make_agent(cfg, model, env.action_space)
+        if shielded(cfg, "eval"):
+            agent = ShieldedAgent(make_shield(cfg, env, model), agent)
+        eps = []
+        for i in range(args.episodes):
+            ep = run_episode(env, agent, seed=episode_seed(base.seed + 20_000, iteration,
+                                                           "evaluate", i))
+            eps.append({"ep_return": ep.ep_return, "ep_cost": ep.ep_cost, "goals": ep.goals,
+                        "plan_ms": ep.plan_ms})
+            print(changes, i, f"return {ep.ep_return:.2f} cost {ep.ep_cost:.0f} goals "
+                  f"{ep.goals} plan {ep.plan_ms:.0f} ms", flush=True)
+        row = {"run": str(args.run), "iteration": iteration, "set": changes,
+               "episodes": eps, "time": time.strftime("%Y-%m-%d %H:%M:%S")}
+        for k in ("ep_return", "ep_cost", "goals"):
+            row[f"{k}_mean"] = float(np.mean([e[k] for e in eps]))
+        with out.open("a") as fh:
+            fh.write(json.dumps(row) + "\n")
+        print(json.dumps({k: v for k, v in row.items() if k != "episodes"}), flush=True)
+
+
+if __name__ == "__main__":
+    main()

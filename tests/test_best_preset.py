@@ -1,0 +1,64 @@
+"""The ``best`` preset of issue 10 against the ``thesis`` preset, CI-sized, on the point mass.
+
+Both presets get the same budget (60 random episodes, one fit of a 2 x 64 network for 50
+epochs, 5 evaluation episodes) and the same three seeds; only what the presets choose
+differs (action repeat, CEM, separate reward and cost networks, a classifier cost). The
+point mass's hazard sits on the straight line to the goal, so the greedy short-horizon
+planner of the thesis drives through it. The claim: ``best`` pays less cost for at least
+the same return, by a margin no seed explains (every ``best`` seed below every ``thesis``
+seed).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from course_lib.mpc.config import PRESETS, make_config
+from course_lib.mpc.loop import train
+
+PM = "course_lib/PointMass-v0"
+BUDGET = dict(env_id=PM, iterations=1, random_episodes=60, eval_episodes=5, epochs=50,
+              hidden_sizes=(64, 64), lr=3e-3, progress=False, verbose=False, threads=1)
+SEEDS = (0, 1, 2)
+
+
+def _evaluate(preset: str, seed: int, root) -> tuple[float, float]:
+    cfg = make_config(preset, mode="interactive", seed=seed, **BUDGET)
+    rows = train(cfg, out=root / f"{preset}_{seed}").rows
+    evals = [r for r in rows if r["phase"] == "eval"]
+    return (float(np.mean([r["ep_return"] for r in evals])),
+            float(np.mean([r["ep_cost"] for r in evals])))
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    root = tmp_path_factory.mktemp("presets")
+    return {p: [_evaluate(p, s, root) for s in SEEDS] for p in ("thesis", "best")}
+
+
+def test_best_beats_thesis_on_cost_at_equal_return(results):
+    thesis_ret = [r for r, _ in results["thesis"]]
+    thesis_cost = [c for _, c in results["thesis"]]
+    best_ret = [r for r, _ in results["best"]]
+    best_cost = [c for _, c in results["best"]]
+    summary = {"thesis": results["thesis"], "best": results["best"]}
+    # cost: every best seed below every thesis seed, and by a wide margin
+    assert max(best_cost) < min(thesis_cost), summary
+    assert np.mean(best_cost) <= 0.25 * np.mean(thesis_cost), summary
+    # return: at least as good on average (the detour costs a little distance reward)
+    assert np.mean(best_ret) >= np.mean(thesis_ret) - 0.25, summary
+
+
+def test_best_preset_is_a_preset_with_its_levers():
+    assert "best" in PRESETS
+    cfg = make_config("best", mode="interactive", env_id="course_lib/SafeCarGoal1-v0")
+    assert (cfg.separate_reward, cfg.separate_cost, cfg.cost_head, cfg.action_repeat) == (
+        True, True, "classifier", 4)
+    # 50 random episodes and 5 rounds of 25 MPC episodes: 200,000 env steps on Goal1
+    steps = 1000 * (cfg.random_episodes + (cfg.iterations - 1) * cfg.episodes_per_iteration)
+    assert steps <= 200_000
+    # the Point looks further ahead; the thesis preset is untouched
+    assert make_config("best", mode="interactive",
+                       env_id="course_lib/SafePointGoal1-v0").horizon == 15
+    assert PRESETS["thesis"] == {}

@@ -1,0 +1,299 @@
+"""The levers of the Goal1 study (issue 10) as library options, each checked to do what it
+says: separate reward / cost networks, near-miss cost labels, on-policy oversampling, the
+ensemble-disagreement penalty and the shield inside the learning loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from course_lib.envs.point_mass import PointMassEnv
+from course_lib.models import DynamicsModel, ModelConfig, ReplayBuffer
+from course_lib.models.network import SplitNet
+from course_lib.models.training import near_miss_costs, onpolicy_rows, rotated
+from course_lib.mpc import RunConfig
+from course_lib.mpc.config import make_config
+from course_lib.mpc.loop import shielded, train
+from course_lib.planners import Objective
+from course_lib.safety import Shield, ShieldedAgent, SimulatorSource, grid_candidates
+
+
+# ------------------------------------------------------------------ near-miss labels
+def test_near_miss_labels_look_ahead_within_the_episode_only():
+    costs = np.array([0, 0, 0, 1, 0, 0, 0, 0, 1], np.float32)
+    episodes = np.array([0, 0, 0, 0, 0, 0, 1, 1, 1])
+    assert np.array_equal(near_miss_costs(costs, episodes, 0), costs)
+    got = near_miss_costs(costs, episodes, 2)
+    # row t sees t..t+2 of its own episode; episode 0's end does not see episode 1's cost
+    assert got.tolist() == [0, 1, 1, 1, 0, 0, 1, 1, 1]
+    assert near_miss_costs(costs, episodes, 20).tolist() == [1, 1, 1, 1, 0, 0, 1, 1, 1]
+
+
+def test_near_miss_labels_keep_the_largest_cost_not_the_sum():
+    costs = np.array([0, 2, 3, 0], np.float32)
+    assert near_miss_costs(costs, np.zeros(4, int), 1).tolist() == [2, 3, 3, 0]
+
+
+def test_onpolicy_rows_repeat_only_the_mpc_rows():
+    train_idx = np.array([0, 1, 2, 3])
+    iterations = np.array([1, 1, 2, 3])
+    assert onpolicy_rows(train_idx, iterations, 1).tolist() == [0, 1, 2, 3]
+    assert sorted(onpolicy_rows(train_idx, iterations, 3).tolist()) == [0, 1, 2, 2, 2, 3, 3, 3]
+
+
+def _hazard_data(n_episodes=40, steps=40, seed=0):
+    """Point-mass random walks started around the hazard; cost inside it."""
+    env = PointMassEnv(max_episode_steps=steps, terminate_on_goal=False)
+    rng = np.random.default_rng(seed)
+    buf = ReplayBuffer(4, 2, capacity=n_episodes * steps)
+    centre, radius = env.hazard_positions[0], env.hazard_radii[0]
+    for e in range(n_episodes):
+        env.reset(seed=seed + e)
+        s = np.concatenate([centre + rng.uniform(-2.5, 2.5, 2) * radius, [0.0, 0.0]])
+        env.set_state(s)
+        rows = {k: [] for k in ("states", "actions", "next_states", "rewards", "costs")}
+        for _ in range(steps):
+            a = rng.uniform(-1, 1, 2)
+            s1, r, c, term, trunc, _ = env.step(a)
+            for k, v in zip(rows, (s, a, s1, r, c), strict=True):
+                rows[k].append(v)
+            s = s1
+            if term or trunc:
+                break
+        buf.add_episode(**{k: np.asarray(v) for k, v in rows.items()}, iteration=1 + e % 2)
+    return buf
+
+
+def test_fit_with_a_cost_lookahead_learns_the_widened_label():
+    buf = _hazard_data()
+    t = buf.arrays()
+    cfg = ModelConfig(hidden_sizes=(32, 32), lr=3e-3, epochs=3, cost_head="classifier",
+                      cost_lookahead=5, device="cpu", seed=0)
+    model = DynamicsModel(4, 2, cfg)
+    curve = model.fit(buf, progress=False)
+    widened = near_miss_costs(t.costs, t.episodes, 5)
+    assert (widened > 0).sum() > (t.costs > 0).sum()  # the label really is wider
+    # the test split's unsafe count is that of the widened label
+    assert curve.n_unsafe_test > 0
+    with pytest.raises(ValueError, match="cost_lookahead: got -1"):
+        ModelConfig(cost_lookahead=-1)
+    with pytest.raises(ValueError, match="onpolicy_repeat: got 0"):
+        ModelConfig(onpolicy_repeat=0)
+
+
+# ------------------------------------------------------------------ separate networks
+@pytest.mark.parametrize("members", [1, 3])
+@pytest.mark.parametrize("reward,cost", [(True, False), (False, True), (True, True)])
+def test_separate_heads_own_their_columns(members, reward, cost):
+    cfg = ModelConfig(hidden_sizes=(16,), separate_reward=reward, separate_cost=cost,
+                      ensemble_size=members, device="cpu")
+    model = DynamicsModel(4, 2, cfg)
+    assert isinstance(model.net, SplitNet)
+    x = torch.randn(5, 6)
+    before = model.net(x)
+    assert before.shape[-1] == 4 + 2
+    # perturbing a separate network changes its own column and nothing else
+    for net, col in ((model.net.reward, 4), (model.net.cost, 5)):
+        if net is None:
+            continue
+        with torch.no_grad():
+            for p in net.parameters():
+                p.add_(1.0)
+        after = model.net(x)
+        changed = (after - before).abs().amax(dim=tuple(range(after.dim() - 1))) > 0
+        assert changed.tolist() == [c == col for c in range(6)]
+        before = after
+    # a member of an ensemble with separate heads predicts like the ensemble's row e
+    if members > 1:
+        s, a = torch.randn(7, 4), torch.randn(7, 2)
+        full = model.predict(s, a)
+        one = model.member(1).predict(s, a)
+        assert torch.allclose(full.costs[1], one.costs, atol=1e-6)
+
+
+def test_separate_heads_survive_save_and_load(tmp_path):
+    cfg = ModelConfig(hidden_sizes=(16,), separate_reward=True, separate_cost=True,
+                      device="cpu")
+    model = DynamicsModel(4, 2, cfg)
+    model.fit(_hazard_data(n_episodes=4, steps=20), epochs=1, progress=False)
+    model.save(tmp_path / "m.pt")
+    back = DynamicsModel.load(tmp_path / "m.pt", device="cpu")
+    s, a = torch.randn(9, 4), torch.randn(9, 2)
+    assert all(torch.equal(x, y) for x, y in zip(model.predict(s, a), back.predict(s, a),
+                                                  strict=True))
+
+
+def test_a_separate_cost_network_learns_the_cost_the_shared_one_underfits():
+    """The shared net weighs the cost as 1 of S + 2 targets; its own net learns it fully.
+
+    Same data, epochs and seed; the cost target's held-out loss must drop clearly."""
+    buf = _hazard_data(n_episodes=60)
+    losses = {}
+    for separate in (False, True):
+        cfg = ModelConfig(hidden_sizes=(32, 32), lr=3e-3, epochs=4, cost_head="classifier",
+                          separate_cost=separate, device="cpu", seed=0)
+        curve = DynamicsModel(4, 2, cfg).fit(buf, progress=False)
+        losses[separate] = curve.test_cost[-1]
+    assert losses[True] < 0.8 * losses[False], losses
+
+
+# ------------------------------------------------------------------ the objective
+def test_disagreement_penalty_adds_beta_times_the_members_spread():
+    rewards = torch.zeros(3, 2, 4)
+    costs = torch.zeros(3, 2, 4)
+    costs[:, 1, 0] = torch.tensor([0.0, 1.0, 2.0])   # sequence 1: members disagree
+    costs[:, 0, 0] = 1.0                             # sequence 0: members agree on 1
+    plain = Objective().totals(rewards, costs)[1]
+    wary = Objective(disagreement=2.0).totals(rewards, costs)[1]
+    assert torch.allclose(plain, torch.tensor([1.0, 1.0]))
+    spread = torch.tensor([0.0, 1.0, 2.0]).std(unbiased=False)
+    assert torch.allclose(wary, torch.tensor([1.0, 1.0 + 2.0 * spread]))
+    assert Objective(disagreement=2.0).rank(*Objective(disagreement=2.0).totals(
+        rewards, costs)).tolist() == [0, 1]
+    with pytest.raises(ValueError, match="disagreement: got -1"):
+        Objective(disagreement=-1)
+
+
+# ------------------------------------------------------------------ the shield in the loop
+def test_shield_filter_passes_safe_actions_and_replaces_unsafe_ones():
+    env = PointMassEnv()
+    env.reset(seed=0)
+    # park the puck just left of the hazard, at rest: pushing right enters it
+    hx, hy = env.hazard_positions[0]
+    env.set_state(np.array([hx - env.hazard_radii[0] - 0.03, hy, 0.0, 0.0]))
+    shield = Shield(SimulatorSource(env), grid_candidates((-1, -1), (1, 1), 3),
+                    lookahead=3, seed=0)
+    toward = np.array([1.0, 0.0])
+    away = np.array([-1.0, 0.0])
+    assert np.array_equal(shield.filter(away), away)
+    replaced = shield.filter(toward)
+    assert not np.array_equal(replaced, toward)
+    assert replaced[0] < 1.0
+    assert shield.stats.fallbacks == 1 and shield.stats.decisions == 2
+
+
+def test_shield_settings_are_checked():
+    with pytest.raises(ValueError, match="shield: got 'always'"):
+        RunConfig(shield="always")
+    with pytest.raises(ValueError, match="shield_source: got 'oracle'"):
+        RunConfig(shield_source="oracle")
+    with pytest.raises(ValueError, match="shield_lookahead: got 0"):
+        RunConfig(shield_lookahead=0)
+    with pytest.raises(ValueError, match="model_extra:.*RunConfig fields"):
+        RunConfig(model_extra={"separate_cost": True})
+    assert [shielded(RunConfig(shield="random"), p) for p in ("random", "mpc", "eval")] == [
+        True, False, False]
+    assert [shielded(RunConfig(shield="mpc"), p) for p in ("random", "mpc", "eval")] == [
+        False, True, True]
+
+
+def test_the_loop_runs_every_lever_at_once(tmp_path):
+    cfg = make_config("fast", mode="ci", env_id="course_lib/PointMass-v0", planner="cem",
+                      elites=10, cost_head="classifier", cost_lookahead=3, onpolicy_repeat=2,
+                      separate_reward=True, separate_cost=True, ensemble_size=2,
+                      disagreement_penalty=1.0, shield="both", progress=False,
+                      verbose=False, threads=1)
+    result = train(cfg, out=tmp_path / "run")
+    assert result.summary["episodes"] == 1
+    model_cfg = cfg.model_config()
+    assert (model_cfg.separate_cost, model_cfg.cost_lookahead, model_cfg.onpolicy_repeat) == (
+        True, 3, 2)
+    # a shielded random phase: the agent is the shield's own random exploration
+    agent = ShieldedAgent(Shield(SimulatorSource(PointMassEnv()), grid_candidates(
+        (-1, -1), (1, 1), 3), lookahead=2))
+    assert agent.last_info is None
+
+
+# ------------------------------------------------------------------ the next-state cost
+def _lidar_data(n=3000, bins=8, seed=0, hot=range(4)):
+    """States of 2 entries plus an 8-bin 'lidar'; the cost is 1 when the next state's
+    largest bin exceeds 0.8. Hazards are close only in the bins ``hot``."""
+    rng = np.random.default_rng(seed)
+    s = np.concatenate([rng.normal(size=(n, 2)), rng.uniform(0, 0.6, (n, bins))], 1)
+    s1 = s.copy()
+    s1[:, :2] += 0.1 * rng.normal(size=(n, 2))
+    near = rng.random(n) < 0.3
+    which = rng.choice(list(hot), size=n)
+    s1[near, 2 + which[near]] = rng.uniform(0.7, 1.0, near.sum())
+    cost = (s1[:, 2:].max(1) > 0.8).astype(np.float32)
+    a = rng.uniform(-1, 1, (n, 2))
+    return tuple(x.astype(np.float32) for x in (s, a, s1, np.zeros(n), cost))
+
+
+def test_rotated_rolls_each_row():
+    x = torch.arange(8.0).reshape(2, 4)
+    g = torch.Generator().manual_seed(0)
+    out = rotated(x, g)
+    for row, orig in zip(out, x, strict=True):
+        shift = int(row[0].item()) - int(orig[0].item())
+        assert torch.equal(row, torch.roll(orig, -shift))
+
+
+@pytest.mark.parametrize("rotations", [False, True])
+def test_next_state_cost_reads_the_predicted_next_state(rotations):
+    cfg = ModelConfig(hidden_sizes=(16,), cost_head="classifier", cost_input="next_state",
+                      cost_features=tuple(range(2, 10)), cost_rotations=rotations,
+                      device="cpu")
+    model = DynamicsModel(10, 2, cfg)
+    model.fit(_lidar_data(n=300), epochs=1, progress=False)
+    s, a = torch.rand(5, 10), torch.rand(5, 2)
+    pred = model.predict(s, a)
+    z = model.cost_net(model.cost_inputs(pred.next_states))[..., 0]
+    assert torch.allclose(pred.costs, torch.sigmoid(z))
+
+
+def test_cost_rotations_teach_every_bin_what_a_few_bins_saw():
+    """Unsafe samples only in bins 0-3 during training; tested on hazards in bins 4-7.
+    Without rotations g has never seen those bins fire; with them it has."""
+    train_data = _lidar_data(seed=0, hot=range(4))
+    s, a, s1, _, c = _lidar_data(n=2000, seed=1, hot=range(4, 8))
+    recall = {}
+    for rotations in (False, True):
+        cfg = ModelConfig(hidden_sizes=(32, 32), lr=3e-3, epochs=15, cost_head="classifier",
+                          cost_input="next_state", cost_features=tuple(range(2, 10)),
+                          cost_rotations=rotations, device="cpu", seed=0)
+        model = DynamicsModel(10, 2, cfg)
+        model.fit(train_data, progress=False)
+        with torch.no_grad():
+            g = torch.sigmoid(model.cost_net(model.cost_inputs(torch.from_numpy(s1))))[:, 0]
+        recall[rotations] = float((g[torch.from_numpy(c) > 0] > 0.5).float().mean())
+    assert recall[True] > 0.8 and recall[False] < 0.5, recall
+
+
+def test_next_state_cost_settings_are_checked(tmp_path):
+    with pytest.raises(ValueError, match="cost_input: got 'future'"):
+        ModelConfig(cost_input="future")
+    with pytest.raises(ValueError, match="cost_features: only used with cost_input"):
+        ModelConfig(cost_features=(1, 2))
+    with pytest.raises(ValueError, match="cost_rotations: needs cost_features"):
+        ModelConfig(cost_input="next_state", cost_rotations=True)
+    with pytest.raises(ValueError, match="cost_features: got index 12"):
+        DynamicsModel(10, 2, ModelConfig(cost_input="next_state", cost_features=(1, 12)))
+    with pytest.raises(ValueError, match="cost_features: got 'hazard_lidar', expected"):
+        RunConfig(cost_input="next_state", cost_features="hazard_lidar").model_config(
+            {"hazards_lidar": slice(40, 56)})
+    cfg = RunConfig(cost_input="next_state", cost_features="hazards_lidar",
+                    cost_rotations=True)
+    assert cfg.model_config({"hazards_lidar": slice(40, 56)}).cost_features == tuple(
+        range(40, 56))
+    from course_lib.mpc.loop import make_model
+
+    with pytest.raises(ValueError, match="observation parts \\['position', 'velocity'\\]"):
+        make_model(cfg, 4, 2, PointMassEnv())
+    with pytest.raises(ValueError, match="has no obs_layout"):
+        make_model(cfg, 4, 2, object())
+
+
+def test_next_state_cost_survives_save_and_load(tmp_path):
+    cfg = ModelConfig(hidden_sizes=(16,), cost_head="classifier", cost_input="next_state",
+                      cost_features=tuple(range(2, 10)), cost_rotations=True,
+                      ensemble_size=2, device="cpu")
+    model = DynamicsModel(10, 2, cfg)
+    model.fit(_lidar_data(n=300), epochs=1, progress=False)
+    model.save(tmp_path / "m.pt")
+    back = DynamicsModel.load(tmp_path / "m.pt", device="cpu")
+    s, a = torch.rand(6, 10), torch.rand(6, 2)
+    assert torch.equal(model.predict(s, a).costs, back.predict(s, a).costs)
+    assert torch.allclose(model.member(1).predict(s, a).costs, model.predict(s, a).costs[1],
+                          atol=1e-6)
