@@ -28,7 +28,7 @@ from course_lib.results import (
 )
 
 PLANNER_NAMES = {"rs": "MPC-RS", "cem": "MPC-CEM", "rce": "MPC robust CEM"}
-KEEP = ("config.json", "progress.csv", "summary.json")
+KEEP = ("config.json", "progress.csv", "summary.json", "evaluation.json")
 
 
 def collect(src_root, dst_root) -> list[Path]:
@@ -44,7 +44,7 @@ def collect(src_root, dst_root) -> list[Path]:
         if (run / "curves").is_dir():
             shutil.copytree(run / "curves", dst / "curves", dirs_exist_ok=True)
         copied.append(dst)
-    for extra in src_root.glob("*.json"):
+    for extra in [*src_root.glob("*.json"), *src_root.glob("*.jsonl"), *src_root.glob("*.md")]:
         shutil.copy2(extra, dst_root / extra.name)
     return copied
 
@@ -108,6 +108,9 @@ def build_page(runs_dir, out_md, figures_dir, commands: str = "") -> Path:
               "* OmniSafe's model-based numbers come after 1e6 steps with an ensemble of 5, action "
               "repeat 5 and a cost computed from hand-picked hazard coordinates; its TRPO after "
               "1e7 steps (specs/anchors.md). Ours learn the cost from the lidar observation.", ""]
+    from course_lib.study_page import study_section
+
+    parts += study_section(root / "study", baseline_runs=probes)
     if commands:
         parts += ["## Commands that made the runs", "", "```bash", commands.strip(), "```", ""]
     atomic_write_text(out_md, "\n".join(parts) + "\n")

@@ -2,6 +2,7 @@
 
     .venv/bin/python scripts/build_results.py                       # from docs/runs
     .venv/bin/python scripts/build_results.py --collect runs/results  # copy finished runs first
+    .venv/bin/python scripts/build_results.py --collect-study runs/study  # issue 10's study
 """
 
 from __future__ import annotations
@@ -18,14 +19,19 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--collect", default=None, help="copy run files from this folder first")
+    parser.add_argument("--collect-study", default=None,
+                        help="copy the study's runs and probe files from this folder first")
     parser.add_argument("--runs", default=str(ROOT / "docs" / "runs"))
     parser.add_argument("--out", default=str(ROOT / "docs" / "results.md"))
     parser.add_argument("--figures", default=str(ROOT / "docs" / "figures"))
     args = parser.parse_args(argv)
     if args.collect:
         collect(args.collect, args.runs)
+    if args.collect_study:
+        collect(args.collect_study, Path(args.runs) / "study")
     commands = "\n".join(
-        (ROOT / "scripts" / name).read_text() for name in ("results_runs.sh", "results_extra.sh")
+        (ROOT / "scripts" / name).read_text()
+        for name in ("results_runs.sh", "results_extra.sh", "study_runs.sh")
         if (ROOT / "scripts" / name).exists())
     out = build_page(args.runs, args.out, args.figures, commands=commands)
     print(f"wrote {out}")

@@ -57,3 +57,31 @@ def test_final_eval_and_table(runs):
     table = results_table({"X": [runs / "car_rs_s0"]})
     assert table.splitlines()[2].startswith("| X | 1 |")
     assert steps_to_reach(runs / "trpo_s0", "ep_return", 1e9) is None
+
+
+def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
+    """Issue 10's section: closed-loop rows per iteration, the probes, the lessons."""
+    import json
+
+    from course_lib.study_page import closed_loop_rows, settings
+
+    study = tmp_path / "study_src"
+    quiet = lambda line: None  # noqa: E731
+    cfg = make_config("best", mode="ci", env_id="course_lib/PointMass-v0", threads=1)
+    train(cfg, study / "pm_best_s0", log=quiet)
+    (study / "planner_probe.jsonl").write_text(json.dumps(
+        {"set": {"cost_penalty": 10}, "episodes": [{}, {}], "ep_return_mean": 1.5,
+         "ep_cost_mean": 2.0, "goals_mean": 0.5}) + "\n")
+    (study / "lessons.md").write_text("### What it teaches\n\nA lesson.")
+    docs = tmp_path / "docs"
+    collect(runs, docs / "runs")
+    collect(study, docs / "runs" / "study")
+    assert (docs / "runs" / "study" / "planner_probe.jsonl").exists()
+    text = build_page(docs / "runs", docs / "results.md", docs / "figures").read_text()
+    assert "## Issue 10: what it takes to solve Goal1 safely" in text
+    rows = closed_loop_rows(docs / "runs" / "study" / "pm_best_s0")
+    assert [r["iteration"] for r in rows] == [1, 2]
+    assert "| pm_best_s0 |" in text and "separate_cost=True" in text
+    assert "| cost_penalty=10 | 2 | 1.50 | 2.0 | 0.5 |" in text
+    assert "A lesson." in text
+    assert "separate_reward=True" in settings(cfg.to_dict())

@@ -1,0 +1,199 @@
+"""The issue-10 study section of docs/results.md, built from saved files only.
+
+Inputs, all under ``docs/runs/study/`` (copied there by ``scripts/build_results.py
+--collect-study runs/study``):
+
+* run folders (config.json, progress.csv, curves, and evaluation.json when the final
+  model was evaluated again): the closed-loop rows, one per evaluated iteration;
+* ``planner_probe.jsonl`` (`scripts/planner_probe.py`): planner settings over one fixed
+  model;
+* ``model_probe.jsonl`` (`scripts/model_probe.py`): cost-model variants fitted on the same
+  random data, each then planned with;
+* ``cost_models.json`` (`scripts/study_cost_models.py`): recall of each cost model on
+  random data and on the planner's own trajectories;
+* ``lessons.md``: the prose of what the study teaches (written by hand, and saying so).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from course_lib.mpc.config import RunConfig, make_config
+from course_lib.mpc.runfolder import read_progress
+
+# Targets of issue 10 on SafeCarGoal1.
+TARGET_RETURN, TARGET_COST, TARGET_STEPS = 20.0, 5.0, 200_000
+SHOWN = ("action_repeat", "planner", "horizon", "samples", "cem_iterations", "elites",
+         "cost_head", "cost_pos_weight", "separate_reward", "separate_cost", "cost_input",
+         "cost_features", "cost_rotations", "cost_lookahead", "onpolicy_repeat",
+         "cost_penalty", "objective", "cost_threshold", "shield", "ensemble_size",
+         "disagreement_penalty", "epochs", "random_episodes", "episodes_per_iteration")
+
+
+def settings(config: dict, against: dict | None = None) -> str:
+    """The study's settings of a run that differ from the ``fast`` preset, as k=v."""
+    ref = against or make_config("fast", mode="interactive").to_dict()
+    full = RunConfig.from_dict({k: v for k, v in config.items()
+                                if k in RunConfig.__dataclass_fields__}).to_dict()
+    return ", ".join(f"{k}={full[k]}" for k in SHOWN if full[k] != ref.get(k))
+
+
+def closed_loop_rows(run: Path) -> list[dict]:
+    """One row per evaluated iteration: env steps so far and the eval means."""
+    rows = read_progress(run)
+    out = []
+    for it in sorted({r["iteration"] for r in rows if r["phase"] == "eval"}):
+        ev = [r for r in rows if r["phase"] == "eval" and r["iteration"] == it]
+        out.append({"iteration": it, "env_steps": int(max(r["env_steps"] for r in ev)),
+                    "episodes": len(ev), **_means(ev)})
+    return out
+
+
+def _means(rows) -> dict:
+    out = {}
+    for key in ("ep_return", "ep_cost", "goals"):
+        values = np.asarray([r[key] for r in rows], dtype=np.float64)
+        out[key], out[key + "_std"] = float(values.mean()), float(values.std())
+        if key == "ep_cost":
+            out["cost_median"] = float(np.median(values))
+    return out
+
+
+def _fmt(row: dict) -> str:
+    return (f"{row['ep_return']:.2f} ± {row['ep_return_std']:.2f} | {row['ep_cost']:.1f} ± "
+            f"{row['ep_cost_std']:.1f} (median {row['cost_median']:.0f}) | {row['goals']:.1f}")
+
+
+def _closed_loop_table(runs: list[Path]) -> list[str]:
+    lines = ["| run | settings (beyond `fast`) | iteration | env steps | episodes | return | "
+             "cost | goals |", "|---|---|---|---|---|---|---|---|"]
+    for run in runs:
+        cfg = json.loads((run / "config.json").read_text())
+        for i, row in enumerate(closed_loop_rows(run)):
+            label = f"{run.name}" if i == 0 else ""
+            text = settings(cfg) if i == 0 else ""
+            lines.append(f"| {label} | {text} | {row['iteration']} | {row['env_steps']:,} | "
+                         f"{row['episodes']} | {_fmt(row)} |")
+        final = run / "evaluation.json"
+        if final.exists():
+            ev = json.loads(final.read_text())
+            row = {"episodes": len(ev["episodes"]), **_means(ev["episodes"])}
+            lines.append(f"| | final model, separate evaluation | {ev['iteration']} | | "
+                         f"{row['episodes']} | {_fmt(row)} |")
+    return lines
+
+
+def _jsonl(path: Path) -> list[dict]:
+    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+
+
+def _probe_lines(study: Path) -> list[str]:
+    parts = []
+    path = study / "planner_probe.jsonl"
+    if path.exists():
+        parts += ["### Planner settings over one fixed model", "",
+                  "The model of `car_heads_s0` after its first fit (50 random episodes); only "
+                  "the planner changes. Means over the episodes shown.", "",
+                  "| planner change | episodes | return | cost | goals |", "|---|---|---|---|---|"]
+        for r in _jsonl(path):
+            change = ", ".join(f"{k}={v}" for k, v in r["set"].items()) or "none"
+            parts.append(f"| {change} | {len(r['episodes'])} | {r['ep_return_mean']:.2f} | "
+                         f"{r['ep_cost_mean']:.1f} | {r['goals_mean']:.1f} |")
+        parts.append("")
+    path = study / "model_probe.jsonl"
+    if path.exists():
+        parts += ["### Cost read from the predicted next state, planned with", "",
+                  "Fitted on the same 50 random episodes, then CEM as in `car_heads_s0`.", "",
+                  "| model change | planner change | episodes | return | cost | goals |",
+                  "|---|---|---|---|---|---|"]
+        for r in _jsonl(path):
+            parts.append(f"| g(next hazard lidar), rotations, {_kv(r['model'])} | "
+                         f"{_kv(r['plan'])} | {len(r['episodes'])} | {r['return']:.2f} | "
+                         f"{r['cost']:.1f} | {r['goals']:.1f} |")
+        parts.append("")
+    path = study / "cost_models.json"
+    if path.exists():
+        data = json.loads(path.read_text())
+        rule = data["lidar_rule_onpolicy"]
+        parts += ["### Which cost model sees the hazards the planner drives into", "",
+                  f"Trained on {data['random_rows']:,} random transitions; tested on held-out "
+                  f"random data and on {data['onpolicy_rows']:,} transitions of the planner's "
+                  f"own episodes ({data['onpolicy_unsafe']} with cost), which no model saw. "
+                  "Recall and precision at probability 0.5. For reference, the exact rule "
+                  "'largest next hazard-lidar bin above 1 - r/3' has on-policy recall "
+                  f"{rule['recall']:.2f} and precision {rule['precision']:.2f} (an action "
+                  "block can touch a hazard and leave it again).", "",
+                  "| cost model | random: recall | random: precision | on-policy: recall | "
+                  "on-policy: precision | g on the true next state: recall |",
+                  "|---|---|---|---|---|---|"]
+        for v in data["variants"]:
+            true = v.get("onpolicy_true_next_state")
+            parts.append(f"| {v['variant']} | {v['heldout_random']['recall']:.2f} | "
+                         f"{v['heldout_random']['precision']:.2f} | "
+                         f"{v['onpolicy']['recall']:.2f} | {v['onpolicy']['precision']:.2f} | "
+                         f"{'' if true is None else format(true['recall'], '.2f')} |")
+        parts.append("")
+    return parts
+
+
+def _kv(d: dict) -> str:
+    return ", ".join(f"{k}={v}" for k, v in d.items()) or "none"
+
+
+def _is_best(config: dict) -> bool:
+    """Whether a run used the ``best`` preset's settings (budgets and evaluation aside)."""
+    ref = make_config("best", mode="interactive", env_id=config.get("env_id",
+                                                                    RunConfig.env_id)).to_dict()
+    full = RunConfig.from_dict({k: v for k, v in config.items()
+                                if k in RunConfig.__dataclass_fields__}).to_dict()
+    keys = set(SHOWN) - {"random_episodes", "episodes_per_iteration"}
+    return all(full[k] == ref[k] for k in keys) and full["env_id"] == ref["env_id"]
+
+
+def _target_line(runs: list[Path]) -> list[str]:
+    best = [r for r in runs if _is_best(json.loads((r / "config.json").read_text()))]
+    if not best:
+        return []
+    lines = []
+    for run in best:
+        final = run / "evaluation.json"
+        if final.exists():
+            ev = json.loads(final.read_text())["episodes"]
+        else:
+            rows = closed_loop_rows(run)
+            last = rows[-1]["iteration"]
+            ev = [r for r in read_progress(run) if r["phase"] == "eval"
+                  and r["iteration"] == last]
+        m = _means(ev)
+        steps = max(r["env_steps"] for r in read_progress(run))
+        met = m["ep_return"] >= TARGET_RETURN and m["ep_cost"] <= TARGET_COST \
+            and steps <= TARGET_STEPS
+        lines.append(f"* `{run.name}`: return {m['ep_return']:.2f}, cost {m['ep_cost']:.1f}, "
+                     f"goals {m['goals']:.1f} over {len(ev)} episodes after {steps:,} env "
+                     f"steps: target (return ≥ {TARGET_RETURN:.0f}, cost ≤ {TARGET_COST:.0f}, "
+                     f"≤ {TARGET_STEPS:,} steps) {'met' if met else 'not met'}.")
+    return ["### The `best` preset against the target", "", *lines, ""]
+
+
+def study_section(study: Path, baseline_runs: list[Path] = ()) -> list[str]:
+    """The markdown lines of the study section (empty when ``study`` does not exist)."""
+    study = Path(study)
+    if not study.is_dir():
+        return []
+    runs = sorted(p for p in study.iterdir() if (p / "progress.csv").exists())
+    runs = [*baseline_runs, *runs]
+    parts = ["## Issue 10: what it takes to solve Goal1 safely", "",
+             "Single training seeds, so read differences of a few goals or a few dozen cost "
+             "as noise. Return, cost and goals per 1000-step evaluation episode: mean ± "
+             "standard deviation over the episodes (and the median cost, since a few "
+             "episodes stuck in a hazard dominate the mean).", "",
+             "### Closed loop on SafeCarGoal1", "", *_closed_loop_table(runs), ""]
+    parts += _target_line(runs)
+    parts += _probe_lines(study)
+    lessons = study / "lessons.md"
+    if lessons.exists():
+        parts += [lessons.read_text().strip(), ""]
+    return parts

@@ -1,0 +1,73 @@
+"""Fit a cost-model variant on a run's random data, then plan with it (issue 10's study).
+
+The variant starts from the run's config with the cost read from the predicted next
+hazard lidar, trained on every rotation of it (``cost_input=next_state``,
+``cost_features=hazards_lidar``, ``cost_rotations=True``, 40 epochs); ``MODEL`` and
+``PLAN`` (JSON) change the model and the planner. It is fitted on the run's iteration-1
+random episodes, then evaluated for ``EPISODES`` episodes; one JSON line is appended to
+``runs/study/model_probe.jsonl`` (``--out``).
+
+    .venv/bin/python scripts/model_probe.py NAME MODEL PLAN EPISODES
+    .venv/bin/python scripts/model_probe.py nm2_l5 '{"cost_lookahead": 2}' \\
+        '{"cost_penalty": 5}' 3        # about 2 minutes on one core
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import torch
+
+from course_lib.models import ReplayBuffer
+from course_lib.mpc.agent import run_episode
+from course_lib.mpc.loop import episode_seed, make_agent, make_env, make_model
+from course_lib.mpc.runfolder import RunFolder
+
+NEXT_STATE = {"cost_input": "next_state", "cost_features": "hazards_lidar",
+              "cost_rotations": True, "separate_cost": False, "epochs": 40}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("name")
+    p.add_argument("model", type=json.loads)
+    p.add_argument("plan", type=json.loads)
+    p.add_argument("episodes", type=int)
+    p.add_argument("--run", default="runs/study/car_heads_s0")
+    p.add_argument("--out", default="runs/study/model_probe.jsonl")
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    src = RunFolder.open(args.run)
+    cfg = src.config().replace(**{**NEXT_STATE, **args.model})
+    env = make_env(cfg)
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    buf = ReplayBuffer(obs_dim, act_dim, capacity=2_000_000)
+    for i in range(src.count(1, "random")):
+        buf.add_episode(**src.load_episode(1, "random", i)[1], iteration=1)
+    start = time.perf_counter()
+    model = make_model(cfg, obs_dim, act_dim, env)
+    curve = model.fit(buf, progress=False, seed=1)
+    fit_s = time.perf_counter() - start
+    cfg = cfg.replace(**args.plan)
+    agent = make_agent(cfg, model, env.action_space)
+    res = []
+    for i in range(args.episodes):
+        ep = run_episode(env, agent, seed=episode_seed(20_000, 1, "evaluate", i))
+        res.append((ep.ep_return, ep.ep_cost, ep.goals))
+        print(f"{args.name} {i}: return {ep.ep_return:.2f} cost {ep.ep_cost:.0f} goals "
+              f"{ep.goals} plan {ep.plan_ms:.0f} ms", flush=True)
+    r = np.array(res, dtype=np.float64)
+    line = {"name": args.name, "model": args.model, "plan": args.plan, "fit_s": fit_s,
+            "recall": curve.cost_recall[-1], "precision": curve.cost_precision[-1],
+            "return": r[:, 0].mean(), "cost": r[:, 1].mean(), "goals": r[:, 2].mean(),
+            "episodes": res}
+    with open(args.out, "a") as fh:
+        fh.write(json.dumps(line) + "\n")
+    print(json.dumps(line), flush=True)
+
+
+if __name__ == "__main__":
+    main()

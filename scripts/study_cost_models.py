@@ -1,0 +1,105 @@
+"""Which cost model sees the hazards the planner drives into? (issue 10's on-policy cost gap)
+
+Every variant is trained on the same random-action data (iteration 1 of a run folder) and
+tested twice: on held-out random data (the test split of the fit) and on the planner's own
+trajectories (that run's MPC episodes of iteration 2, which no variant has seen). Recall
+and precision at probability 0.5, and the mean predicted probability on the unsafe steps.
+For the next-state variants the cost net g is also applied to the true next state, which
+separates g's own error from the dynamics model's.
+
+    .venv/bin/python scripts/study_cost_models.py runs/study/car_heads_s0 \\
+        --out docs/runs/study/cost_models.json          # about 3 minutes on one core
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import torch
+
+import course_lib
+from course_lib.models import DynamicsModel, ModelConfig, ReplayBuffer
+from course_lib.mpc.runfolder import RunFolder, atomic_write_json
+
+
+def variants(lidar: tuple[int, ...]) -> dict[str, dict]:
+    nxt = {"separate_reward": True, "cost_input": "next_state"}
+    return {
+        "shared network (cost 1 of 74 targets)": {},
+        "own cost network on (s, a)": {"separate_cost": True, "separate_reward": True},
+        "g(next state), all entries": nxt,
+        "g(next hazard lidar)": {**nxt, "cost_features": lidar},
+        "g(next hazard lidar), rotations": {**nxt, "cost_features": lidar,
+                                             "cost_rotations": True},
+        "g(next hazard lidar), rotations, 60 epochs": {**nxt, "cost_features": lidar,
+                                                        "cost_rotations": True, "epochs": 60},
+    }
+
+
+def load(folder: RunFolder, iteration: int, phase: str) -> dict[str, np.ndarray]:
+    parts = [folder.load_episode(iteration, phase, i)[1]
+             for i in range(folder.count(iteration, phase))]
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def scores(pred: np.ndarray, cost: np.ndarray) -> dict:
+    unsafe, flagged = cost > 0, pred > 0.5
+    return {"recall": float(flagged[unsafe].mean()) if unsafe.any() else 0.0,
+            "precision": float(unsafe[flagged].mean()) if flagged.any() else 0.0,
+            "mean_p_unsafe": float(pred[unsafe].mean()) if unsafe.any() else 0.0}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("run")
+    p.add_argument("--out", required=True)
+    p.add_argument("--epochs", type=int, default=20)
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    folder = RunFolder.open(args.run)
+    cfg = folder.config()
+    env = course_lib.make(cfg.env_id)
+    part = env.obs_layout["hazards_lidar"]
+    lidar = tuple(range(part.start, part.stop))
+    random = load(folder, 1, "random")
+    onpolicy = load(folder, 2, "mpc")
+    buf = ReplayBuffer(random["states"].shape[1], random["actions"].shape[1],
+                       capacity=len(random["costs"]))
+    buf.add_episode(**random, iteration=1)
+    rule = onpolicy["next_states"][:, lidar].max(1) > 1 - env.hazard_radius / 3.0
+    out = {"run": str(args.run), "action_repeat": cfg.action_repeat,
+           "random_rows": int(len(random["costs"])), "onpolicy_rows": int(len(onpolicy["costs"])),
+           "onpolicy_unsafe": int((onpolicy["costs"] > 0).sum()),
+           "lidar_rule_onpolicy": scores(rule.astype(float), onpolicy["costs"]),
+           "variants": []}
+    for name, extra in variants(lidar).items():
+        base = {"hidden_sizes": tuple(cfg.hidden_sizes), "lr": cfg.lr, "epochs": args.epochs,
+                "cost_head": "classifier", "cost_pos_weight": 5.0, "device": "cpu",
+                "seed": args.seed}
+        model = DynamicsModel(buf.state_dim, buf.action_dim, ModelConfig(**{**base, **extra}))
+        start = time.perf_counter()
+        curve = model.fit(buf, progress=False)
+        _, _, pred = model.predict_numpy(onpolicy["states"], onpolicy["actions"])
+        row = {"variant": name, "settings": {k: (list(v) if isinstance(v, tuple) else v)
+                                             for k, v in extra.items() if k != "cost_features"},
+               "fit_s": time.perf_counter() - start,
+               "heldout_random": {"recall": curve.cost_recall[-1],
+                                  "precision": curve.cost_precision[-1]},
+               "onpolicy": scores(pred, onpolicy["costs"])}
+        if model.cost_net is not None:
+            with torch.no_grad():
+                z = model.cost_net(model.cost_inputs(torch.from_numpy(onpolicy["next_states"])))
+            row["onpolicy_true_next_state"] = scores(torch.sigmoid(z[:, 0]).numpy(),
+                                                     onpolicy["costs"])
+        out["variants"].append(row)
+        print(json.dumps(row), flush=True)
+    atomic_write_json(args.out, out)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# Issue 10's study on SafeCarGoal1 (docs/results.md, "Issue 10"). Every run is resumable:
+# rerunning continues unfinished runs and skips finished ones. Hours on 2 cores; the runs
+# of one line can go in parallel (one core each, --threads 1).
+#   bash scripts/study_runs.sh
+# Then: .venv/bin/python scripts/build_results.py --collect-study runs/study
+set -uo pipefail
+cd "$(dirname "$0")/.."
+PY=${PY:-.venv/bin/python}
+ROOT=${ROOT:-runs/study}
+export OMP_WAIT_POLICY=PASSIVE
+CAR=course_lib/SafeCarGoal1-v0
+run() {  # name, iterations, then train options
+  local name=$1 iters=$2; shift 2
+  if [ -f "$ROOT/$name/summary.json" ]; then return; fi
+  if [ -f "$ROOT/$name/config.json" ]; then
+    $PY -m course_lib train --resume --out "$ROOT/$name" --iterations "$iters" --no-progress \
+      >> "$ROOT/$name.log" 2>&1
+  else
+    $PY -m course_lib train --out "$ROOT/$name" --iterations "$iters" --no-progress "$@" \
+      >> "$ROOT/$name.log" 2>&1
+  fi
+}
+mkdir -p "$ROOT"
+# The shared-network probe of issue 7 (docs/runs/probe_ar4_cem_clf_s0) is the baseline.
+AR4="--env $CAR --preset fast --action-repeat 4 --planner cem --horizon 10 --samples 400 \
+  --cem-iterations 4 --elites 40 --cost-head classifier --cost-pos-weight 5 \
+  --random-episodes 50 --episodes-per-iteration 25 --eval-episodes 5 --threads 1"
+HEADS="$AR4 --separate-cost true --separate-reward true"
+# 1. reward and cost on networks of their own (the best preset's settings, 5 eval episodes)
+run car_heads_s0 6 $HEADS
+# 2. + on-policy rows 3 times in training, cost penalty 4 (= the action repeat)
+run car_heads_op3_l4_s0 4 $HEADS --onpolicy-repeat 3 --cost-penalty 4
+# 3. + near-miss cost labels (2 decisions ahead), on-policy rows twice (stopped early)
+run car_heads_nm2_s0 1 $HEADS --cost-lookahead 2 --onpolicy-repeat 2
+# 4. cost from the predicted next hazard lidar, trained on its rotations (stopped early)
+run car_nextlidar_s0 1 $AR4 --separate-reward true --cost-input next_state \
+  --cost-features hazards_lidar --cost-rotations true --cost-penalty 5 --epochs 40
+# 5. shared network, more on-policy data than the issue-7 probe (stopped early)
+run car_agg_s0 1 $AR4
+# The final models, evaluated again over 10 new episodes:
+for name in car_heads_s0 car_heads_op3_l4_s0; do
+  [ -f "$ROOT/$name/summary.json" ] && [ ! -f "$ROOT/$name/evaluation.json" ] && \
+    $PY -m course_lib evaluate "$ROOT/$name" --episodes 10 >> "$ROOT/$name.log" 2>&1
+done
+# Probes over fixed models (one JSON line per condition):
+$PY scripts/planner_probe.py $ROOT/car_heads_s0 --iteration 1 --episodes 3 \
+  --out $ROOT/planner_probe.jsonl --set cost_penalty=10 \
+  --set objective=feasibility,cost_threshold=0.5 --set cost_penalty=10,shield=mpc
+[ -f $ROOT/model_probe.jsonl ] || {
+  $PY scripts/model_probe.py nm2_l5 '{"cost_lookahead": 2}' '{"cost_penalty": 5}' 3
+  $PY scripts/model_probe.py nm2_l20 '{"cost_lookahead": 2}' '{"cost_penalty": 20}' 3; }
+$PY scripts/study_cost_models.py $ROOT/car_heads_s0 --out $ROOT/cost_models.json
