@@ -31,13 +31,22 @@ PHASE_RANDOM, PHASE_EVAL = "random", "eval"
 
 def final_eval(run) -> dict:
     """Mean return, cost and goals of a run's evaluation episodes at its last iteration, and
-    the env steps it collected to get there (evaluation episodes not counted)."""
+    the env steps it collected to get there (evaluation episodes not counted).
+
+    The episodes of ``evaluation.json`` (``course_lib evaluate``: the final model again, on
+    new seeds) join the loop's own evaluation episodes when they are of the same iteration.
+    """
     rows = read_progress(run)
     evals = [r for r in rows if r.get("phase") == PHASE_EVAL]
     if not evals:
         raise ValueError(f"run: {run} has no evaluation episodes")
     last = max(r["iteration"] for r in evals)
     sel = [r for r in evals if r["iteration"] == last]
+    extra = Path(run) / "evaluation.json"
+    if extra.exists():
+        again = load_json(extra)
+        if again.get("iteration") == last:
+            sel = sel + list(again["episodes"])
     steps = max(r["env_steps"] for r in rows if r.get("phase") != PHASE_EVAL)
     return {"iteration": last, "episodes": len(sel), "env_steps": int(steps),
             "ep_return": float(np.mean([r["ep_return"] for r in sel])),

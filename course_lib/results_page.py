@@ -83,7 +83,9 @@ def build_page(runs_dir, out_md, figures_dir, commands: str = "") -> Path:
              "below and rebuild to check it.", ""]
     parts += ["## Final evaluation", "",
               "MPC rows: mean ± standard deviation over seeds of each seed's mean over its last "
-              "iteration's 1000-step evaluation episodes (finished runs only). Random actions: "
+              "iteration's 1000-step evaluation episodes (the loop's own, plus those of "
+              "`course_lib evaluate` on the final model where it was run; finished runs "
+              "only). Random actions: "
               "mean ± standard deviation over every random-action episode of those runs' first "
               "iteration. Env steps: what each run collected (evaluation episodes not counted).",
               "",

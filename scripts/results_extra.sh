@@ -24,3 +24,10 @@ if [ ! -f "$out/summary.json" ]; then
   $PY -m course_lib train --env course_lib/SafeCarGoal1-v0 --preset thesis --iterations 1 \
     --threads 1 --no-progress --seed 0 --out "$out" $resume > "$ROOT/car_thesis_rs_s0.log" 2>&1
 fi
+# The fast-preset MPC-RS models again, over 20 new evaluation episodes each (the table
+# pools them with the loop's own 5).
+for s in 0 1 2; do
+  out=$ROOT/car_rs_s$s
+  [ -f "$out/summary.json" ] && [ ! -f "$out/evaluation.json" ] && \
+    $PY -m course_lib evaluate "$out" --episodes 20 --no-progress > "$out.eval.log" 2>&1
+done

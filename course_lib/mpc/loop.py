@@ -293,6 +293,19 @@ def evaluate(run, episodes: int | None = None, iteration: int | None = None,
     episodes = config.eval_episodes if episodes is None else episodes
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes: got {episodes!r}, expected a positive integer")
+
+    import torch
+
+    before = torch.get_num_threads()
+    if config.threads is not None:  # as in train: small planning batches, few threads
+        torch.set_num_threads(config.threads)
+    try:
+        return _evaluate(folder, config, iteration, episodes, seed, progress, log)
+    finally:
+        torch.set_num_threads(before)
+
+
+def _evaluate(folder, config, iteration, episodes, seed, progress, log) -> dict:
     from course_lib.models import DynamicsModel
 
     model = DynamicsModel.load(folder.checkpoint_path(iteration), device=config.device)
