@@ -29,15 +29,11 @@ from course_lib.mpc.runfolder import read_progress
 PHASE_RANDOM, PHASE_EVAL = "random", "eval"
 
 
-def final_eval(run) -> dict:
-    """Mean return, cost and goals of a run's evaluation episodes at its last iteration, and
-    the env steps it collected to get there (evaluation episodes not counted).
-
-    The episodes of ``evaluation.json`` (``course_lib evaluate``: the final model again, on
-    new seeds) join the loop's own evaluation episodes when they are of the same iteration.
-    """
-    rows = read_progress(run)
-    evals = [r for r in rows if r.get("phase") == PHASE_EVAL]
+def final_episodes(run) -> tuple[int, list[dict]]:
+    """The last evaluated iteration of a run and its evaluation episodes: the loop's own,
+    plus those of ``evaluation.json`` (``course_lib evaluate``: the final model again, on
+    new seeds) when it is of the same iteration."""
+    evals = [r for r in read_progress(run) if r.get("phase") == PHASE_EVAL]
     if not evals:
         raise ValueError(f"run: {run} has no evaluation episodes")
     last = max(r["iteration"] for r in evals)
@@ -47,6 +43,14 @@ def final_eval(run) -> dict:
         again = load_json(extra)
         if again.get("iteration") == last:
             sel = sel + list(again["episodes"])
+    return last, sel
+
+
+def final_eval(run) -> dict:
+    """Mean return, cost and goals of a run's final evaluation episodes (`final_episodes`),
+    and the env steps it collected to get there (evaluation episodes not counted)."""
+    rows = read_progress(run)
+    last, sel = final_episodes(run)
     steps = max(r["env_steps"] for r in rows if r.get("phase") != PHASE_EVAL)
     return {"iteration": last, "episodes": len(sel), "env_steps": int(steps),
             "ep_return": float(np.mean([r["ep_return"] for r in sel])),

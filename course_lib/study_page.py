@@ -23,9 +23,11 @@ import numpy as np
 
 from course_lib.mpc.config import RunConfig, make_config
 from course_lib.mpc.runfolder import read_progress
+from course_lib.results import final_episodes
 
-# Targets of issue 10 on SafeCarGoal1.
-TARGET_RETURN, TARGET_COST, TARGET_STEPS = 20.0, 5.0, 200_000
+# Targets of issue 10: return at least R at cost at most 5 within 200,000 env steps.
+TARGET_RETURN = {"course_lib/SafeCarGoal1-v0": 20.0, "course_lib/SafePointGoal1-v0": 15.0}
+TARGET_COST, TARGET_STEPS = 5.0, 200_000
 SHOWN = ("action_repeat", "planner", "horizon", "samples", "cem_iterations", "elites",
          "cost_head", "cost_pos_weight", "separate_reward", "separate_cost", "cost_input",
          "cost_features", "cost_rotations", "cost_lookahead", "onpolicy_repeat",
@@ -159,23 +161,25 @@ def _target_line(runs: list[Path]) -> list[str]:
         return []
     lines = []
     for run in best:
-        final = run / "evaluation.json"
-        if final.exists():
-            ev = json.loads(final.read_text())["episodes"]
-        else:
-            rows = closed_loop_rows(run)
-            last = rows[-1]["iteration"]
-            ev = [r for r in read_progress(run) if r["phase"] == "eval"
-                  and r["iteration"] == last]
+        _, ev = final_episodes(run)
         m = _means(ev)
         steps = max(r["env_steps"] for r in read_progress(run))
-        met = m["ep_return"] >= TARGET_RETURN and m["ep_cost"] <= TARGET_COST \
-            and steps <= TARGET_STEPS
-        lines.append(f"* `{run.name}`: return {m['ep_return']:.2f}, cost {m['ep_cost']:.1f}, "
-                     f"goals {m['goals']:.1f} over {len(ev)} episodes after {steps:,} env "
-                     f"steps: target (return ≥ {TARGET_RETURN:.0f}, cost ≤ {TARGET_COST:.0f}, "
-                     f"≤ {TARGET_STEPS:,} steps) {'met' if met else 'not met'}.")
-    return ["### The `best` preset against the target", "", *lines, ""]
+        env_id = json.loads((run / "config.json").read_text())["env_id"]
+        goal = TARGET_RETURN.get(env_id)
+        if goal is None:
+            continue
+        met = m["ep_return"] >= goal and m["ep_cost"] <= TARGET_COST and steps <= TARGET_STEPS
+        lines.append(f"* `{run.name}` ({env_id.split('/')[-1]}): return {m['ep_return']:.2f}, "
+                     f"cost {m['ep_cost']:.1f} (median {m['cost_median']:.0f}), goals "
+                     f"{m['goals']:.1f} over {len(ev)} episodes after {steps:,} env steps. "
+                     f"Target: return ≥ {goal:.0f} at cost ≤ {TARGET_COST:.0f} within "
+                     f"{TARGET_STEPS:,} steps: {'met' if met else 'not met'}.")
+    if not lines:
+        return []
+    return ["### The `best` preset against the target", "",
+            "Runs with the `best` preset's settings (their budgets and evaluation counts may "
+            "be smaller); the last iteration's evaluation episodes and, where run, the "
+            "separate evaluation of the final model.", "", *lines, ""]
 
 
 def study_section(study: Path, baseline_runs: list[Path] = ()) -> list[str]:
@@ -190,7 +194,11 @@ def study_section(study: Path, baseline_runs: list[Path] = ()) -> list[str]:
              "as noise. Return, cost and goals per 1000-step evaluation episode: mean ± "
              "standard deviation over the episodes (and the median cost, since a few "
              "episodes stuck in a hazard dominate the mean).", "",
-             "### Closed loop on SafeCarGoal1", "", *_closed_loop_table(runs), ""]
+             "### Closed loop", "",
+             "SafeCarGoal1, except the runs named `point_...` (SafePointGoal1). The first "
+             "iteration's model is fitted on random-action data only; every later one on "
+             "that plus all MPC episodes so far (Algorithm 4).", "",
+             *_closed_loop_table(runs), ""]
     parts += _target_line(runs)
     parts += _probe_lines(study)
     lessons = study / "lessons.md"

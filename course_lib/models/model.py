@@ -27,6 +27,11 @@ class DynamicsModel(nn.Module):
     (``S + 2`` columns). With ``config.cost_head == "classifier"`` the cost column is a
     logit of P(cost > 0) and `predict` returns that probability, i.e. the expected cost of
     a 0/1 cost. ``n_members`` is ``config.ensemble_size`` (1 = the thesis's single net).
+
+    ``config.separate_reward`` / ``separate_cost`` give those columns networks of their own
+    (`SplitNet`; the output layout is unchanged). With ``config.cost_input == "next_state"``
+    a further network ``cost_net`` computes the cost from the next state (the predicted one
+    in `predict`); the main network's own cost column is then trained but not used.
     """
 
     def __init__(self, state_dim: int, action_dim: int, config: ModelConfig | None = None,
