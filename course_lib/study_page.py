@@ -97,13 +97,20 @@ def _probe_lines(study: Path) -> list[str]:
     path = study / "planner_probe.jsonl"
     if path.exists():
         parts += ["### Planner settings over one fixed model", "",
-                  "The model of `car_heads_s0` after its first fit (50 random episodes); only "
-                  "the planner changes. Means over the episodes shown.", "",
-                  "| planner change | episodes | return | cost | goals |", "|---|---|---|---|---|"]
+                  "A saved model of a run (its checkpoint after the iteration named); only the "
+                  "planner changes, on new evaluation seeds. The run's own evaluation at that "
+                  "iteration (table above) is the row without a change. `shield=mpc` checks "
+                  "each planned action with the learned model; `shield_source=simulator` lets "
+                  "the true simulator look ahead instead (privileged: an upper bound, not a "
+                  "method).", "",
+                  "| model | planner change | episodes | return | cost | goals |",
+                  "|---|---|---|---|---|---|"]
         for r in _jsonl(path):
             change = ", ".join(f"{k}={v}" for k, v in r["set"].items()) or "none"
-            parts.append(f"| {change} | {len(r['episodes'])} | {r['ep_return_mean']:.2f} | "
-                         f"{r['ep_cost_mean']:.1f} | {r['goals_mean']:.1f} |")
+            model = f"{Path(str(r.get('run', '?'))).name}, iteration {r.get('iteration', '?')}"
+            parts.append(f"| {model} | {change} | {len(r['episodes'])} | "
+                         f"{r['ep_return_mean']:.2f} | {r['ep_cost_mean']:.1f} | "
+                         f"{r['goals_mean']:.1f} |")
         parts.append("")
     path = study / "model_probe.jsonl"
     if path.exists():

@@ -21,11 +21,14 @@ import torch
 
 
 def parse(text: str) -> dict:
+    """``"k=v,k=v"`` -> a dict; values are JSON where they parse (numbers, true), else text."""
     out = {}
     for item in text.split(","):
-        key, value = item.split("=")
-        out[key] = json.loads(value) if value[:1] in "0123456789-[{tf" and value not in (
-            "feasibility",) else value
+        key, value = item.split("=", 1)
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
     return out
 
 

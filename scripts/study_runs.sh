@@ -51,3 +51,7 @@ $PY scripts/planner_probe.py $ROOT/car_heads_s0 --iteration 1 --episodes 3 \
   $PY scripts/model_probe.py nm2_l5 '{"cost_lookahead": 2}' '{"cost_penalty": 5}' 3
   $PY scripts/model_probe.py nm2_l20 '{"cost_lookahead": 2}' '{"cost_penalty": 20}' 3; }
 $PY scripts/study_cost_models.py $ROOT/car_heads_s0 --out $ROOT/cost_models.json
+# The shield around MPC over the aggregated model (iteration 4): learned and privileged.
+$PY scripts/planner_probe.py $ROOT/car_heads_s0 --iteration 4 --episodes 3 \
+  --out $ROOT/planner_probe.jsonl --set shield=mpc \
+  --set shield=mpc,shield_source=simulator

@@ -70,7 +70,8 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     cfg = make_config("best", mode="ci", env_id="course_lib/PointMass-v0", threads=1)
     train(cfg, study / "pm_best_s0", log=quiet)
     (study / "planner_probe.jsonl").write_text(json.dumps(
-        {"set": {"cost_penalty": 10}, "episodes": [{}, {}], "ep_return_mean": 1.5,
+        {"run": "runs/x", "iteration": 2, "set": {"cost_penalty": 10}, "episodes": [{}, {}],
+         "ep_return_mean": 1.5,
          "ep_cost_mean": 2.0, "goals_mean": 0.5}) + "\n")
     (study / "lessons.md").write_text("### What it teaches\n\nA lesson.")
     docs = tmp_path / "docs"
@@ -82,6 +83,6 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     rows = closed_loop_rows(docs / "runs" / "study" / "pm_best_s0")
     assert [r["iteration"] for r in rows] == [1, 2]
     assert "| pm_best_s0 |" in text and "separate_cost=True" in text
-    assert "| cost_penalty=10 | 2 | 1.50 | 2.0 | 0.5 |" in text
+    assert "| x, iteration 2 | cost_penalty=10 | 2 | 1.50 | 2.0 | 0.5 |" in text
     assert "A lesson." in text
     assert "separate_reward=True" in settings(cfg.to_dict())
