@@ -38,8 +38,10 @@ run car_nextlidar_s0 1 $AR4 --separate-reward true --cost-input next_state \
   --cost-features hazards_lidar --cost-rotations true --cost-penalty 5 --epochs 40
 # 5. shared network, more on-policy data than the issue-7 probe (stopped early)
 run car_agg_s0 1 $AR4
-# The final models, evaluated again over 10 new episodes:
-for name in car_heads_s0 car_heads_op3_l4_s0; do
+# 6. the best preset on the Point (horizon 15), 3 of its 6 iterations (100,000 env steps)
+run point_best_s0 3 --env course_lib/SafePointGoal1-v0 --preset best --eval-episodes 5
+# The final models of the best-preset runs, evaluated again over 10 new episodes:
+for name in car_heads_s0 point_best_s0; do
   [ -f "$ROOT/$name/summary.json" ] && [ ! -f "$ROOT/$name/evaluation.json" ] && \
     $PY -m course_lib evaluate "$ROOT/$name" --episodes 10 >> "$ROOT/$name.log" 2>&1
 done
