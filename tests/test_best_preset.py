@@ -55,7 +55,8 @@ def test_best_preset_is_a_preset_with_its_levers():
     cfg = make_config("best", mode="interactive", env_id="course_lib/SafeCarGoal1-v0")
     assert (cfg.separate_reward, cfg.separate_cost, cfg.cost_head, cfg.action_repeat) == (
         True, True, "classifier", 4)
-    # 50 random episodes and 5 rounds of 25 MPC episodes: 200,000 env steps on Goal1
+    # 50 random episodes and 5 rounds of 25 MPC episodes: 175,000 env steps on Goal1,
+    # within the target's 200,000
     steps = 1000 * (cfg.random_episodes + (cfg.iterations - 1) * cfg.episodes_per_iteration)
     assert steps <= 200_000
     # the Point looks further ahead; the thesis preset is untouched

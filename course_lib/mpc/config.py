@@ -221,7 +221,7 @@ PRESETS["best"] = {
     # Issue 10's study (docs/results.md): the best found on SafeCarGoal1. A planning step
     # of 4 env steps and CEM over 10 of them; reward and cost each on a network of their
     # own, the cost as a class-weighted classifier; 50 random episodes, then 5 rounds of
-    # 25 MPC episodes (200,000 env steps in all).
+    # 25 MPC episodes (175,000 env steps in all, within the 200,000 of the target).
     "action_repeat": 4, "planner": "cem", "horizon": 10, "samples": 400, "cem_iterations": 4,
     "elites": 40, "cost_head": "classifier", "cost_pos_weight": 5.0, "separate_reward": True,
     "separate_cost": True, "hidden_sizes": (200, 200, 200), "lr": 1e-3, "epochs": 20,
