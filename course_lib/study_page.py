@@ -114,12 +114,16 @@ def _probe_lines(study: Path) -> list[str]:
         parts.append("")
     path = study / "model_probe.jsonl"
     if path.exists():
-        parts += ["### Cost read from the predicted next state, planned with", "",
-                  "Fitted on the same 50 random episodes, then CEM as in `car_heads_s0`.", "",
-                  "| model change | planner change | episodes | return | cost | goals |",
-                  "|---|---|---|---|---|---|"]
+        parts += ["### Other models, fitted on a run's data and planned with", "",
+                  "Each model is fitted on `car_heads_s0`'s data up to the iteration named "
+                  "(1: its 50 random episodes), then planned with CEM as in that run. "
+                  "'next-state cost' is g(next hazard lidar) trained on its rotations; "
+                  "'as the run' keeps the run's own reward and cost networks.", "",
+                  "| model | data through iteration | planner change | episodes | return | "
+                  "cost | goals |", "|---|---|---|---|---|---|---|"]
         for r in _jsonl(path):
-            parts.append(f"| g(next hazard lidar), rotations, {_kv(r['model'])} | "
+            kind = "as the run" if r.get("plain") else "next-state cost"
+            parts.append(f"| {kind}, {_kv(r['model'])} | {r.get('data_iterations', 1)} | "
                          f"{_kv(r['plan'])} | {len(r['episodes'])} | {r['return']:.2f} | "
                          f"{r['cost']:.1f} | {r['goals']:.1f} |")
         parts.append("")

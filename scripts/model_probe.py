@@ -38,15 +38,21 @@ def main() -> None:
     p.add_argument("episodes", type=int)
     p.add_argument("--run", default="runs/study/car_heads_s0")
     p.add_argument("--out", default="runs/study/model_probe.jsonl")
+    p.add_argument("--plain", action="store_true",
+                   help="start from the run's own config, not the next-state cost")
+    p.add_argument("--data-iterations", type=int, default=1,
+                   help="fit on the run's data up to this iteration (random and MPC)")
     args = p.parse_args()
     torch.set_num_threads(1)
     src = RunFolder.open(args.run)
-    cfg = src.config().replace(**{**NEXT_STATE, **args.model})
+    cfg = src.config().replace(**{**({} if args.plain else NEXT_STATE), **args.model})
     env = make_env(cfg)
     obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
     buf = ReplayBuffer(obs_dim, act_dim, capacity=2_000_000)
-    for i in range(src.count(1, "random")):
-        buf.add_episode(**src.load_episode(1, "random", i)[1], iteration=1)
+    for it in range(1, args.data_iterations + 1):
+        phase = "random" if it == 1 else "mpc"
+        for i in range(src.count(it, phase)):
+            buf.add_episode(**src.load_episode(it, phase, i)[1], iteration=it)
     start = time.perf_counter()
     model = make_model(cfg, obs_dim, act_dim, env)
     curve = model.fit(buf, progress=False, seed=1)
@@ -61,6 +67,7 @@ def main() -> None:
               f"{ep.goals} plan {ep.plan_ms:.0f} ms", flush=True)
     r = np.array(res, dtype=np.float64)
     line = {"name": args.name, "model": args.model, "plan": args.plan, "fit_s": fit_s,
+            "plain": args.plain, "data_iterations": args.data_iterations,
             "recall": curve.cost_recall[-1], "precision": curve.cost_precision[-1],
             "return": r[:, 0].mean(), "cost": r[:, 1].mean(), "goals": r[:, 2].mean(),
             "episodes": res}

@@ -49,11 +49,19 @@ done
 $PY scripts/planner_probe.py $ROOT/car_heads_s0 --iteration 1 --episodes 3 \
   --out $ROOT/planner_probe.jsonl --set cost_penalty=10 \
   --set objective=feasibility,cost_threshold=0.5 --set cost_penalty=10,shield=mpc
-[ -f $ROOT/model_probe.jsonl ] || {
-  $PY scripts/model_probe.py nm2_l5 '{"cost_lookahead": 2}' '{"cost_penalty": 5}' 3
-  $PY scripts/model_probe.py nm2_l20 '{"cost_lookahead": 2}' '{"cost_penalty": 20}' 3; }
+probe() {  # model_probe.py NAME ... unless NAME is in the file already
+  grep -qs "\"name\": \"$1\"" $ROOT/model_probe.jsonl || \
+    $PY scripts/model_probe.py "$@" --run $ROOT/car_heads_s0 --out $ROOT/model_probe.jsonl
+}
+probe nm2_l5 '{"cost_lookahead": 2}' '{"cost_penalty": 5}' 3
+probe nm2_l20 '{"cost_lookahead": 2}' '{"cost_penalty": 20}' 3
 $PY scripts/study_cost_models.py $ROOT/car_heads_s0 --out $ROOT/cost_models.json
 # The shield around MPC over the aggregated model (iteration 4): learned and privileged.
 $PY scripts/planner_probe.py $ROOT/car_heads_s0 --iteration 4 --episodes 3 \
   --out $ROOT/planner_probe.jsonl --set shield=mpc \
   --set shield=mpc,shield_source=simulator
+# An ensemble of 3 (each member with its own reward and cost networks) on the data of
+# iterations 1-4: disagreement-penalised and worst-case cost.
+probe ens3_dis1 '{"ensemble_size": 3}' '{"disagreement_penalty": 1.0}' 3 --plain \
+  --data-iterations 4
+probe ens3_worst '{"ensemble_size": 3}' '{"worst_case": true}' 3 --plain --data-iterations 4
