@@ -33,7 +33,7 @@ pytestmark = [
 
 def screenshot(url: str, budget_ms: int, tmp_path: Path) -> np.ndarray:
     """An RGB screenshot [480, 640, 3] of ``url`` after ``budget_ms`` of virtual time."""
-    png = tmp_path / f"shot_{budget_ms}_{abs(hash(url))}.png"
+    png = tmp_path / f"shot_{budget_ms}_{abs(hash(url))}.png"  # hash: the #t= links differ
     with tempfile.TemporaryDirectory() as profile:  # a fresh profile every time
         subprocess.run(
             [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
@@ -68,12 +68,27 @@ def test_static_page_shows_the_red_car_and_the_green_goal(recorded, tmp_path):
     assert green_mask(img).sum() > 500, "no green goal in the picture"
 
 
-def test_the_animation_moves_the_car(recorded, tmp_path):
+def centre(mask) -> np.ndarray:
+    return np.argwhere(mask).mean(axis=0)
+
+
+def test_the_animation_plays_on_its_own(recorded, tmp_path):
+    # 100 steps at 25 fps is a 4 s clip; at 2.5 s of virtual time the car has covered
+    # more than half of its 1.8 m. A short budget keeps Chromium quick on a busy CPU.
     early = red_mask(screenshot(recorded.resolve().as_uri(), 300, tmp_path))
-    late = red_mask(screenshot(recorded.resolve().as_uri(), 4500, tmp_path))
+    late = red_mask(screenshot(recorded.resolve().as_uri(), 2500, tmp_path))
     assert early.sum() > 50 and late.sum() > 50
-    centre = [np.argwhere(m).mean(axis=0) for m in (early, late)]
-    assert np.linalg.norm(centre[1] - centre[0]) > 30  # pixels: it drove about 1.8 m
+    assert np.linalg.norm(centre(late) - centre(early)) > 20  # pixels
+
+
+def test_a_time_link_opens_the_clip_at_that_moment(recorded, tmp_path):
+    uri = recorded.resolve().as_uri()
+    start = red_mask(screenshot(uri + "#t=0", 600, tmp_path))
+    end = red_mask(screenshot(uri + "#t=3.9", 600, tmp_path))
+    again = red_mask(screenshot(uri + "#t=3.9", 1500, tmp_path))  # paused: it stays put
+    assert start.sum() > 50 and end.sum() > 50
+    assert np.linalg.norm(centre(end) - centre(start)) > 30  # pixels: it drove about 1.8 m
+    assert np.linalg.norm(centre(again) - centre(end)) < 3
 
 
 def test_live_url_renders_the_scene(tmp_path):

@@ -137,6 +137,12 @@ for (var i = 0; i < commands.length; i++) {{
   for (var j = 0; j < raw.length; j++) {{ bytes[j] = raw.charCodeAt(j); }}
   viewer.handle_command_bytearray(bytes);
 }}
+// "page.html#t=2.5" opens the animation paused at 2.5 s (a link to one moment)
+var seek = /(?:^#|&)t=([0-9]*[.]?[0-9]+)/.exec(window.location.hash);
+if (seek && viewer.animator && viewer.animator.actions.length) {{
+  viewer.animator.pause();
+  viewer.animator.seek(parseFloat(seek[1]));
+}}
 </script></body></html>
 """
 
@@ -168,7 +174,8 @@ class Recording:
         return len(self.html.encode("utf-8"))
 
     def save(self, path) -> Path:
-        """Write the self-contained HTML file (parent folders are created)."""
+        """Write the self-contained HTML file (parent folders are created). Opened as
+        ``car.html#t=2.5`` it starts paused at 2.5 s of the clip, for a link to a moment."""
         out = Path(path)
         if out.suffix.lower() not in (".html", ".htm"):
             raise ValueError(f"path: got {str(path)!r}, expected a file name ending in .html")
