@@ -5,6 +5,8 @@ Inputs, all under ``docs/runs/study/`` (copied there by ``scripts/build_results.
 
 * run folders (config.json, progress.csv, curves, and evaluation.json when the final
   model was evaluated again): the closed-loop rows, one per evaluated iteration;
+* ``levers.jsonl`` (`scripts/study_levers.sh`): planner settings over the same fixed
+  models of several training seeds, many episodes each (the planner-lever table);
 * ``planner_probe.jsonl`` (`scripts/planner_probe.py`): planner settings over one fixed
   model;
 * ``model_probe.jsonl`` (`scripts/model_probe.py`): cost-model variants fitted on the same
@@ -92,8 +94,71 @@ def _jsonl(path: Path) -> list[dict]:
     return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
 
 
+def lever_rows(records: list[dict]) -> list[dict]:
+    """The planner-lever table: one row per setting, over the models (training seeds) that
+    have it. Each seed's mean over its episodes first; the row gives the mean and the
+    spread (standard deviation) of those seed means, the median cost of all its episodes,
+    and the change against the unchanged planner on the same models and episode seeds."""
+    by_set: dict[str, dict[str, list[dict]]] = {}
+    for r in records:
+        key = json.dumps(r["set"], sort_keys=True)
+        by_set.setdefault(key, {})[str(r["run"])] = r["episodes"]
+    base = by_set.get("{}", {})
+    out = []
+    for key, per_run in by_set.items():
+        seeds = {run: {k: float(np.mean([e[k] for e in eps])) for k in
+                       ("ep_return", "ep_cost", "goals", "plan_ms")}
+                 for run, eps in per_run.items()}
+        row = {"set": json.loads(key), "seeds": len(seeds),
+               "episodes": min(len(eps) for eps in per_run.values()),
+               "cost_median": float(np.median([e["ep_cost"] for eps in per_run.values()
+                                               for e in eps]))}
+        for k in ("ep_return", "ep_cost", "goals", "plan_ms"):
+            values = np.asarray([v[k] for v in seeds.values()])
+            row[k], row[k + "_seed_std"] = float(values.mean()), float(values.std())
+        paired = [run for run in seeds if run in base]
+        if key != "{}" and paired:
+            for k in ("ep_return", "ep_cost"):
+                diffs = [seeds[run][k] - float(np.mean([e[k] for e in base[run]]))
+                         for run in paired]
+                row["d_" + k] = float(np.mean(diffs))
+        out.append(row)
+    return out
+
+
+def _lever_lines(study: Path) -> list[str]:
+    path = study / "levers.jsonl"
+    if not path.exists():
+        return []
+    records = _jsonl(path)
+    rows = lever_rows(records)
+    models = sorted({f"{Path(str(r['run'])).name} (iteration {r['iteration']})"
+                     for r in records})
+    lines = ["### Planner levers over three training seeds' models", "",
+             "The same fixed models, one per training seed: " + ", ".join(models) + ". Each "
+             "setting is played for the episodes shown per model, on the same episode seeds "
+             "for every setting, so only the planner differs. Return, cost and goals: the "
+             "mean over seeds of each seed's mean, ± the spread of those seed means; "
+             "'change' is against the unchanged planner on the same models and episodes. "
+             "Random shooting with K = 1600 evaluates the model as often as CEM's 4 x 400.",
+             "",
+             "| planner change | seeds x episodes | return | cost (median) | goals | "
+             "change in return | change in cost | plan ms |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        change = ", ".join(f"{k}={v}" for k, v in r["set"].items()) or "none (the preset)"
+        dr = f"{r['d_ep_return']:+.2f}" if "d_ep_return" in r else ""
+        dc = f"{r['d_ep_cost']:+.1f}" if "d_ep_cost" in r else ""
+        lines.append(f"| {change} | {r['seeds']} x {r['episodes']} | {r['ep_return']:.2f} ± "
+                     f"{r['ep_return_seed_std']:.2f} | {r['ep_cost']:.1f} ± "
+                     f"{r['ep_cost_seed_std']:.1f} ({r['cost_median']:.0f}) | "
+                     f"{r['goals']:.1f} ± {r['goals_seed_std']:.1f} | {dr} | {dc} | "
+                     f"{r['plan_ms']:.0f} |")
+    return lines + [""]
+
+
 def _probe_lines(study: Path) -> list[str]:
-    parts = []
+    parts = _lever_lines(study)
     path = study / "planner_probe.jsonl"
     if path.exists():
         parts += ["### Planner settings over one fixed model", "",
@@ -170,7 +235,7 @@ def _target_line(runs: list[Path]) -> list[str]:
     best = [r for r in runs if _is_best(json.loads((r / "config.json").read_text()))]
     if not best:
         return []
-    lines = []
+    lines, per_env = [], {}
     for run in best:
         _, ev = final_episodes(run)
         m = _means(ev)
@@ -179,6 +244,7 @@ def _target_line(runs: list[Path]) -> list[str]:
         goal = TARGET_RETURN.get(env_id)
         if goal is None:
             continue
+        per_env.setdefault(env_id, []).append((m, steps))
         met = m["ep_return"] >= goal and m["ep_cost"] <= TARGET_COST and steps <= TARGET_STEPS
         lines.append(f"* `{run.name}` ({env_id.split('/')[-1]}): return {m['ep_return']:.2f}, "
                      f"cost {m['ep_cost']:.1f} (median {m['cost_median']:.0f}), goals "
@@ -187,6 +253,18 @@ def _target_line(runs: list[Path]) -> list[str]:
                      f"{TARGET_STEPS:,} steps: {'met' if met else 'not met'}.")
     if not lines:
         return []
+    for env_id, items in per_env.items():
+        if len(items) < 2:
+            continue
+        seed_means = {k: np.asarray([m[k] for m, _ in items]) for k in
+                      ("ep_return", "ep_cost", "goals")}
+        lines.append(f"* {env_id.split('/')[-1]}, {len(items)} training seeds: return "
+                     f"{seed_means['ep_return'].mean():.2f} ± {seed_means['ep_return'].std():.2f}, "
+                     f"cost {seed_means['ep_cost'].mean():.1f} ± "
+                     f"{seed_means['ep_cost'].std():.1f}, goals "
+                     f"{seed_means['goals'].mean():.1f} ± {seed_means['goals'].std():.1f} "
+                     "(mean of the seeds' means ± their spread), after at most "
+                     f"{max(st for _, st in items):,} env steps.")
     return ["### The `best` preset against the target", "",
             "Runs with the `best` preset's settings (their budgets and evaluation counts may "
             "be smaller); the last iteration's evaluation episodes and, where run, the "
@@ -201,8 +279,9 @@ def study_section(study: Path, baseline_runs: list[Path] = ()) -> list[str]:
     runs = sorted(p for p in study.iterdir() if (p / "progress.csv").exists())
     runs = [*baseline_runs, *runs]
     parts = ["## Issue 10: what it takes to solve Goal1 safely", "",
-             "Single training seeds, so read differences of a few goals or a few dozen cost "
-             "as noise. Return, cost and goals per 1000-step evaluation episode: mean ± "
+             "The closed-loop rows and the single-model probes are one training seed each, so "
+             "read differences of a few goals or a few dozen cost as noise; the planner-lever "
+             "table and the `best` preset's summary have three. Return, cost and goals per 1000-step evaluation episode: mean ± "
              "standard deviation over the episodes (and the median cost, since a few "
              "episodes stuck in a hazard dominate the mean).", "",
              "### Closed loop", "",

@@ -10,9 +10,13 @@ PY=${PY:-.venv/bin/python}
 ROOT=${ROOT:-runs/study}
 export OMP_WAIT_POLICY=PASSIVE
 CAR=course_lib/SafeCarGoal1-v0
-run() {  # name, iterations, then train options
+done_at() {  # the iteration a file's JSON records, 0 if there is none
+  $PY -c "import json,sys;print(json.load(open(sys.argv[1])).get('iteration',0))" "$1" \
+    2>/dev/null || echo 0
+}
+run() {  # name, iterations, then train options; a finished run with fewer is extended
   local name=$1 iters=$2; shift 2
-  if [ -f "$ROOT/$name/summary.json" ]; then return; fi
+  if [ "$(done_at "$ROOT/$name/summary.json")" -ge "$iters" ]; then return; fi
   if [ -f "$ROOT/$name/config.json" ]; then
     $PY -m course_lib train --resume --out "$ROOT/$name" --iterations "$iters" --no-progress \
       >> "$ROOT/$name.log" 2>&1
@@ -38,12 +42,17 @@ run car_nextlidar_s0 1 $AR4 --separate-reward true --cost-input next_state \
   --cost-features hazards_lidar --cost-rotations true --cost-penalty 5 --epochs 40
 # 5. shared network, more on-policy data than the issue-7 probe (stopped early)
 run car_agg_s0 1 $AR4
-# 6. the best preset on the Point (horizon 15), 3 of its 6 iterations (100,000 env steps)
-run point_best_s0 3 --env course_lib/SafePointGoal1-v0 --preset best --eval-episodes 5
-# The final models of the best-preset runs, evaluated again over 10 new episodes:
-for name in car_heads_s0 point_best_s0; do
-  [ -f "$ROOT/$name/summary.json" ] && [ ! -f "$ROOT/$name/evaluation.json" ] && \
-    $PY -m course_lib evaluate "$ROOT/$name" --episodes 10 >> "$ROOT/$name.log" 2>&1
+# 6. the best preset on the Point (horizon 15), all 6 iterations (175,000 env steps)
+run point_best_s0 6 --env course_lib/SafePointGoal1-v0 --preset best --eval-episodes 5
+# 7. the best preset on the Car, training seeds 1 and 2 (car_heads_s0 is seed 0)
+run car_best_s1 6 --env $CAR --preset best --seed 1
+run car_best_s2 6 --env $CAR --preset best --seed 2
+# The final models of the best-preset runs, evaluated again over 10 new episodes (again
+# whenever the run has gone on since):
+for name in car_heads_s0 point_best_s0 car_best_s1 car_best_s2; do
+  [ -f "$ROOT/$name/summary.json" ] || continue
+  [ "$(done_at "$ROOT/$name/evaluation.json")" = "$(done_at "$ROOT/$name/summary.json")" ] || \
+    $PY -m course_lib evaluate "$ROOT/$name" --episodes 10 --no-progress >> "$ROOT/$name.log" 2>&1
 done
 # Probes over fixed models (one JSON line per condition):
 $PY scripts/planner_probe.py $ROOT/car_heads_s0 --iteration 1 --episodes 3 \
@@ -65,3 +74,5 @@ $PY scripts/planner_probe.py $ROOT/car_heads_s0 --iteration 4 --episodes 3 \
 probe ens3_dis1 '{"ensemble_size": 3}' '{"disagreement_penalty": 1.0}' 3 --plain \
   --data-iterations 4
 probe ens3_worst '{"ensemble_size": 3}' '{"worst_case": true}' 3 --plain --data-iterations 4
+# The planner levers over the three Car seeds' iteration-1 models (10 episodes each):
+bash scripts/study_levers.sh

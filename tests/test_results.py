@@ -73,6 +73,14 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
         {"run": "runs/x", "iteration": 2, "set": {"cost_penalty": 10}, "episodes": [{}, {}],
          "ep_return_mean": 1.5,
          "ep_cost_mean": 2.0, "goals_mean": 0.5}) + "\n")
+    ep = lambda r, c: {"ep_return": r, "ep_cost": c, "goals": 1, "plan_ms": 10.0}  # noqa: E731
+    levers = [{"run": "runs/a", "iteration": 1, "set": {}, "episodes": [ep(2, 10), ep(4, 30)]},
+              {"run": "runs/b", "iteration": 1, "set": {}, "episodes": [ep(6, 50), ep(6, 50)]},
+              {"run": "runs/a", "iteration": 1, "set": {"horizon": 5},
+               "episodes": [ep(1, 0), ep(1, 0)]},
+              {"run": "runs/b", "iteration": 1, "set": {"horizon": 5},
+               "episodes": [ep(3, 10), ep(3, 30)]}]
+    (study / "levers.jsonl").write_text("".join(json.dumps(r) + "\n" for r in levers))
     (study / "lessons.md").write_text("### What it teaches\n\nA lesson.")
     docs = tmp_path / "docs"
     collect(runs, docs / "runs")
@@ -85,4 +93,8 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     assert "| pm_best_s0 |" in text and "separate_cost=True" in text
     assert "| x, iteration 2 | cost_penalty=10 | 2 | 1.50 | 2.0 | 0.5 |" in text
     assert "A lesson." in text
+    # seed means 3 and 6 (return), 20 and 50 (cost); horizon 5: 1 and 3, 0 and 20
+    assert "| none (the preset) | 2 x 2 | 4.50 ± 1.50 | 35.0 ± 15.0 (40) |" in text
+    assert "| horizon=5 | 2 x 2 | 2.00 ± 1.00 | 10.0 ± 10.0 (5) | 1.0 ± 0.0 | -2.50 | -25.0 |" \
+        in text
     assert "separate_reward=True" in settings(cfg.to_dict())

@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Issue 10's planner levers (docs/results.md, "Issue 10"): every setting over the same
+# three fixed models, so the differences are the planner's alone. Resumable (settings
+# already in levers.jsonl are skipped). About 5 min per setting and seed on one core.
+#   bash scripts/study_levers.sh
+set -uo pipefail
+cd "$(dirname "$0")/.."
+PY=${PY:-.venv/bin/python}
+ROOT=${ROOT:-runs/study}
+export OMP_WAIT_POLICY=PASSIVE
+# The planner levers over the iteration-1 models of the three best-preset Car seeds
+# (50,000 random steps each), 10 episodes per seed and setting, on the same episode seeds:
+# horizon, K, random shooting at CEM's model-evaluation budget (400 x 4), robust CEM,
+# feasibility-first elites and a larger penalty.
+LEVERS=(""
+  "horizon=5" "horizon=15" "samples=100"
+  "planner=rs,samples=1600" "planner=rce,cost_threshold=0.5"
+  "objective=feasibility,cost_threshold=0.5" "cost_penalty=10")
+for setting in "${LEVERS[@]}"; do
+  for name in car_heads_s0 car_best_s1 car_best_s2; do
+    [ -f "$ROOT/$name/checkpoints/iter_001.pt" ] || continue
+    $PY scripts/planner_probe.py "$ROOT/$name" --iteration 1 --episodes 10 \
+      --out $ROOT/levers.jsonl --set "$setting" >> $ROOT/levers.log 2>&1
+  done
+done
