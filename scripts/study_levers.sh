@@ -12,10 +12,9 @@ export OMP_WAIT_POLICY=PASSIVE
 # (50,000 random steps each), 10 episodes per seed and setting, on the same episode seeds:
 # horizon, K, random shooting at CEM's model-evaluation budget (400 x 4), robust CEM,
 # feasibility-first elites and a larger penalty.
-LEVERS=(""
-  "horizon=5" "horizon=15" "samples=100"
-  "planner=rs,samples=1600" "planner=rce,cost_threshold=0.5"
-  "objective=feasibility,cost_threshold=0.5" "cost_penalty=10")
+LEVERS=(""  # in order of interest, so that a cut-off run has the most telling rows
+  "planner=rs,samples=1600" "horizon=5" "planner=rce,cost_threshold=0.5"
+  "objective=feasibility,cost_threshold=0.5" "horizon=15" "cost_penalty=10" "samples=100")
 for setting in "${LEVERS[@]}"; do
   for name in car_heads_s0 car_best_s1 car_best_s2; do
     [ -f "$ROOT/$name/checkpoints/iter_001.pt" ] || continue
