@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -25,9 +26,12 @@ from course_lib.models import DynamicsModel, ModelConfig, ReplayBuffer
 from course_lib.mpc.runfolder import RunFolder, atomic_write_json
 
 
-def variants(lidar: tuple[int, ...]) -> dict[str, dict]:
+def variants(lidar: tuple[int, ...], motion: tuple[int, ...]) -> dict[str, dict]:
     nxt = {"separate_reward": True, "cost_input": "next_state"}
+    feats = {"separate_reward": True, "cost_input": "state_features"}
     return {
+        "h(hazard lidar, a)": {**feats, "cost_features": lidar},
+        "h(hazard lidar, velocity, gyro, a)": {**feats, "cost_features": lidar + motion},
         "shared network (cost 1 of 74 targets)": {},
         "own cost network on (s, a)": {"separate_cost": True, "separate_reward": True},
         "g(next state), all entries": nxt,
@@ -58,6 +62,11 @@ def main() -> None:
     p.add_argument("--out", required=True)
     p.add_argument("--epochs", type=int, default=20)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--test-split", default="rows", choices=("rows", "episodes"),
+                   help="episodes: hold out whole random episodes, and record the held-out "
+                   "scores as heldout_random_episodes next to the row split's")
+    p.add_argument("--only", nargs="*", default=None, help="variants whose name holds one "
+                   "of these words (default: all)")
     args = p.parse_args()
     torch.set_num_threads(1)
     folder = RunFolder.open(args.run)
@@ -65,6 +74,8 @@ def main() -> None:
     env = course_lib.make(cfg.env_id)
     part = env.obs_layout["hazards_lidar"]
     lidar = tuple(range(part.start, part.stop))
+    motion = tuple(i for key in ("velocimeter", "gyro")
+                   for i in range(env.obs_layout[key].start, env.obs_layout[key].stop))
     random = load(folder, 1, "random")
     onpolicy = load(folder, 2, "mpc")
     buf = ReplayBuffer(random["states"].shape[1], random["actions"].shape[1],
@@ -76,10 +87,12 @@ def main() -> None:
            "onpolicy_unsafe": int((onpolicy["costs"] > 0).sum()),
            "lidar_rule_onpolicy": scores(rule.astype(float), onpolicy["costs"]),
            "variants": []}
-    for name, extra in variants(lidar).items():
+    for name, extra in variants(lidar, motion).items():
+        if args.only and not any(word in name for word in args.only):
+            continue
         base = {"hidden_sizes": tuple(cfg.hidden_sizes), "lr": cfg.lr, "epochs": args.epochs,
                 "cost_head": "classifier", "cost_pos_weight": 5.0, "device": "cpu",
-                "seed": args.seed}
+                "seed": args.seed, "test_split": args.test_split}
         model = DynamicsModel(buf.state_dim, buf.action_dim, ModelConfig(**{**base, **extra}))
         start = time.perf_counter()
         curve = model.fit(buf, progress=False)
@@ -87,16 +100,28 @@ def main() -> None:
         row = {"variant": name, "settings": {k: (list(v) if isinstance(v, tuple) else v)
                                              for k, v in extra.items() if k != "cost_features"},
                "fit_s": time.perf_counter() - start,
-               "heldout_random": {"recall": curve.cost_recall[-1],
-                                  "precision": curve.cost_precision[-1]},
+               ("heldout_random" if args.test_split == "rows" else
+                "heldout_random_episodes"): {"recall": curve.cost_recall[-1],
+                                             "precision": curve.cost_precision[-1]},
                "onpolicy": scores(pred, onpolicy["costs"])}
-        if model.cost_net is not None:
+        if model.cost_net is not None and model.config.cost_input == "next_state":
             with torch.no_grad():
                 z = model.cost_net(model.cost_inputs(torch.from_numpy(onpolicy["next_states"])))
             row["onpolicy_true_next_state"] = scores(torch.sigmoid(z[:, 0]).numpy(),
                                                      onpolicy["costs"])
         out["variants"].append(row)
         print(json.dumps(row), flush=True)
+    previous = Path(args.out)
+    merge = args.only or args.test_split == "episodes"
+    if merge and previous.exists():  # keep the variants not run again this time
+        kept = {v["variant"]: v for v in json.loads(previous.read_text())["variants"]}
+        for v in out["variants"]:  # an episode-split pass only adds its held-out scores
+            old = kept.get(v["variant"])
+            kept[v["variant"]] = v if old is None or args.test_split == "rows" else {
+                **old, "heldout_random_episodes": v["heldout_random_episodes"]}
+        order = list(variants(lidar, motion))
+        out["variants"] = sorted(kept.values(), key=lambda v: order.index(v["variant"])
+                                 if v["variant"] in order else len(order))
     atomic_write_json(args.out, out)
     print(f"wrote {args.out}")
 

@@ -11,7 +11,8 @@ import torch
 from course_lib.envs.point_mass import PointMassEnv
 from course_lib.models import DynamicsModel, ModelConfig, ReplayBuffer
 from course_lib.models.network import SplitNet
-from course_lib.models.training import near_miss_costs, onpolicy_rows, rotated
+from course_lib.models.data import split_by_episode
+from course_lib.models.training import as_transitions, near_miss_costs, onpolicy_rows, rotated
 from course_lib.mpc import RunConfig
 from course_lib.mpc.config import make_config
 from course_lib.mpc.loop import shielded, train
@@ -297,3 +298,100 @@ def test_next_state_cost_survives_save_and_load(tmp_path):
     assert torch.equal(model.predict(s, a).costs, back.predict(s, a).costs)
     assert torch.allclose(model.member(1).predict(s, a).costs, model.predict(s, a).costs[1],
                           atol=1e-6)
+
+
+# ------------------------------------------------------------------ memorising episodes
+def _tagged_episodes(n_episodes=20, steps=100, seed=0):
+    """Entries 0-7 are a tag fixed per episode (where the episode happened); entry 8 is the
+    proximity to a hazard, and the cost is 1 when it exceeds 0.8. Every other episode sits
+    near a hazard, so in training the tag predicts the cost about as well as the proximity
+    does: a net that reads the tag can memorise episodes instead of learning the rule."""
+    rng = np.random.default_rng(seed)
+    buf = ReplayBuffer(9, 2, capacity=n_episodes * steps)
+    for e in range(n_episodes):
+        prox = rng.uniform(0.7, 0.9, steps) if e % 2 == 0 else rng.uniform(0.0, 0.75, steps)
+        s = np.concatenate([np.tile(2 * rng.normal(size=8), (steps, 1)), prox[:, None]], 1)
+        buf.add_episode(states=s.astype(np.float32),
+                        actions=rng.uniform(-1, 1, (steps, 2)).astype(np.float32),
+                        next_states=s.astype(np.float32), rewards=np.zeros(steps, np.float32),
+                        costs=(prox > 0.8).astype(np.float32), dones=np.zeros(steps, bool),
+                        iteration=1)
+    return buf
+
+
+def _tagged_model(seed, **extra):
+    return DynamicsModel(9, 2, ModelConfig(hidden_sizes=(32, 32), lr=3e-3, epochs=10,
+                                           cost_head="classifier", device="cpu", seed=seed,
+                                           **extra))
+
+
+def test_split_by_episode_keeps_episodes_whole():
+    episodes = np.repeat(np.arange(10), 7)
+    train_idx, test_idx = split_by_episode(episodes, 0.2, seed=3)
+    assert set(episodes[train_idx]).isdisjoint(episodes[test_idx])
+    assert len(set(episodes[test_idx])) == 2 and len(train_idx) + len(test_idx) == 70
+    again = split_by_episode(episodes, 0.2, seed=3)
+    assert np.array_equal(again[1], test_idx)
+    with pytest.raises(ValueError, match="episodes: got 1 distinct"):
+        split_by_episode(np.zeros(5), 0.2)
+    with pytest.raises(ValueError, match="test_split: got 'steps'"):
+        ModelConfig(test_split="steps")
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_row_split_hides_what_an_episode_split_shows(seed):
+    """The thesis's random 80/20 row split puts near copies of every test row into
+    training: a cost net that memorised the episodes scores almost perfectly on it, and
+    about half as well once whole episodes are held out."""
+    data = _tagged_episodes(seed=seed)
+    rows = _tagged_model(seed, separate_cost=True).fit(data, progress=False)
+    whole = _tagged_model(seed, separate_cost=True, test_split="episodes").fit(
+        data, progress=False)
+    assert rows.cost_recall[-1] > 0.95 and whole.cost_recall[-1] < 0.75, (
+        rows.cost_recall[-1], whole.cost_recall[-1])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_cost_net_on_chosen_features_cannot_memorise_episodes(seed):
+    """On new episodes (new tags) the own cost net on all of (s, a) misses many hazards;
+    h(proximity, a) reads no tag and finds them all."""
+    train_data = _tagged_episodes(seed=seed)
+    test = as_transitions(_tagged_episodes(seed=100 + seed))
+    unsafe = test.costs > 0
+    recall = {}
+    for name, extra in (("all", {"separate_cost": True}),
+                        ("features", {"cost_input": "state_features", "cost_features": (8,)})):
+        model = _tagged_model(seed, **extra)
+        model.fit(train_data, progress=False)
+        _, _, p = model.predict_numpy(test.states, test.actions)
+        recall[name] = float((p[unsafe] > 0.5).mean())
+    assert recall["features"] > 0.95 and recall["all"] < 0.8, recall
+
+
+def test_state_features_cost_reads_only_its_entries_and_the_action(tmp_path):
+    cfg = ModelConfig(hidden_sizes=(16,), cost_head="classifier", cost_input="state_features",
+                      cost_features=(8,), device="cpu")
+    model = DynamicsModel(9, 2, cfg)
+    model.fit(_tagged_episodes(n_episodes=4, steps=50), epochs=1, progress=False)
+    s, a = torch.rand(5, 9), torch.rand(5, 2)
+    moved = s.clone()
+    moved[:, :8] += 3.0  # another place, the same proximity
+    assert torch.equal(model.predict(s, a).costs, model.predict(moved, a).costs)
+    assert not torch.equal(model.predict(s, a).costs, model.predict(s, a + 0.5).costs)
+    model.save(tmp_path / "m.pt")
+    back = DynamicsModel.load(tmp_path / "m.pt", device="cpu")
+    assert torch.equal(model.predict(s, a).costs, back.predict(s, a).costs)
+
+
+def test_state_features_settings_are_checked():
+    with pytest.raises(ValueError, match="cost_features: cost_input='state_features' needs"):
+        ModelConfig(cost_input="state_features")
+    with pytest.raises(ValueError, match="cost_rotations: only with cost_input='next_state'"):
+        ModelConfig(cost_input="state_features", cost_features=(1, 2), cost_rotations=True)
+    layout = {"hazards_lidar": slice(40, 56), "gyro": slice(6, 9)}
+    cfg = RunConfig(cost_input="state_features", cost_features="hazards_lidar,gyro")
+    assert cfg.model_config(layout).cost_features == tuple(range(40, 56)) + (6, 7, 8)
+    cfg = RunConfig(cost_input="state_features", cost_features=["gyro"])
+    assert cfg.model_config(layout).cost_features == (6, 7, 8)
+    with pytest.raises(ValueError, match="cost_features: got 'gyro,lidar', expected"):
+        RunConfig(cost_input="state_features", cost_features="gyro,lidar").model_config(layout)

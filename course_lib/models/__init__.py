@@ -49,7 +49,8 @@ fresh initialisation drawn from the seed.
 """
 
 from course_lib.models.checkpoint import CheckpointError
-from course_lib.models.data import ReplayBuffer, Transitions, collect_random, split_indices
+from course_lib.models.data import (ReplayBuffer, Transitions, collect_random, split_by_episode,
+                                    split_indices)
 from course_lib.models.ensemble import EnsembleNet
 from course_lib.models.model import DynamicsModel
 from course_lib.models.network import ACTIVATIONS, INITS, DynamicsNet, ModelConfig
@@ -71,5 +72,6 @@ __all__ = [
     "collect_random",
     "multi_step_error",
     "train_epoch",
+    "split_by_episode",
     "split_indices",
 ]

@@ -238,6 +238,28 @@ def split_indices(n: int, test_fraction: float = 0.2, seed: int = 0) -> tuple[np
     return np.sort(train), np.sort(test)
 
 
+def split_by_episode(episodes: np.ndarray, test_fraction: float = 0.2,
+                     seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Seeded train/test split that keeps each episode whole on one side (scikit-learn's
+    GroupShuffleSplit, with about ``test_fraction`` of the episodes held out).
+
+    Consecutive steps of one episode are near copies of each other, so a row split puts
+    near copies of every test row into training and rewards memorising where each episode
+    happened; with whole episodes held out, the test rows are new places, as the
+    planner's own episodes will be. ``episodes`` ``[n]`` are the rows' episode ids.
+    Returns (train_idx, test_idx); raises ValueError with fewer than two episodes.
+    """
+    from sklearn.model_selection import GroupShuffleSplit
+
+    episodes = np.asarray(episodes)
+    if len(np.unique(episodes)) < 2:
+        raise ValueError(f"episodes: got {len(np.unique(episodes))} distinct episode id(s); "
+                         "a split by episode needs at least 2 (use test_split='rows')")
+    gss = GroupShuffleSplit(n_splits=1, test_size=test_fraction, random_state=seed)
+    train, test = next(gss.split(np.zeros(len(episodes)), groups=episodes))
+    return np.sort(train), np.sort(test)
+
+
 def collect_random(env, n_steps: int, seed: int = 0, progress: bool = True,
                    buffer: ReplayBuffer | None = None, iteration: int = 0) -> ReplayBuffer:
     """Run uniform random actions for n_steps in a 6-tuple CMDP env and store them.

@@ -31,7 +31,8 @@ class DynamicsModel(nn.Module):
     ``config.separate_reward`` / ``separate_cost`` give those columns networks of their own
     (`SplitNet`; the output layout is unchanged). With ``config.cost_input == "next_state"``
     a further network ``cost_net`` computes the cost from the next state (the predicted one
-    in `predict`); the main network's own cost column is then trained but not used.
+    in `predict`), with ``"state_features"`` from chosen entries of the current state and
+    the action; the main network's own cost column is then trained but not used.
     """
 
     def __init__(self, state_dim: int, action_dim: int, config: ModelConfig | None = None,
@@ -59,16 +60,17 @@ class DynamicsModel(nn.Module):
             self.net = build(out_dim)
         # cost_input="next_state": c_t = g(s_{t+1}) from a network of its own
         self.cost_net = None
-        if c.cost_input == "next_state":
+        if c.cost_input in ("next_state", "state_features"):
             feats = c.cost_features if c.cost_features is not None else range(self.state_dim)
             idx = torch.as_tensor(list(feats), dtype=torch.long)
             if int(idx.max()) >= self.state_dim:
                 raise ValueError(f"cost_features: got index {int(idx.max())}, expected indices "
                                  f"below state_dim = {self.state_dim}")
             self.register_buffer("cost_idx", idx)
-            self.cost_net = (DynamicsNet(len(idx), 1, c.hidden_sizes, c.activation)
+            width = len(idx) + (self.action_dim if c.cost_input == "state_features" else 0)
+            self.cost_net = (DynamicsNet(width, 1, c.hidden_sizes, c.activation)
                              if self.n_members == 1 else
-                             EnsembleNet(self.n_members, len(idx), 1, c.hidden_sizes,
+                             EnsembleNet(self.n_members, width, 1, c.hidden_sizes,
                                          c.activation))
         self.input_scaler = Standardizer(in_dim)
         self.target_scaler = Standardizer(out_dim)
@@ -135,6 +137,18 @@ class DynamicsModel(nn.Module):
                              f"{tuple(actions.shape[:-1])} differ")
         return states, actions
 
+    def cost_net_inputs(self, states: torch.Tensor, actions: torch.Tensor,
+                        next_states: torch.Tensor) -> torch.Tensor:
+        """What ``cost_net`` reads, standardised: the chosen entries of the next state
+        (``cost_input="next_state"``) or of the current state followed by the action
+        (``"state_features"``)."""
+        if self.config.cost_input == "next_state":
+            return self.cost_inputs(next_states)
+        idx, s = self.cost_idx, self.state_dim
+        mean, std = self.input_scaler.mean, self.input_scaler.std
+        return torch.cat([(states[..., idx] - mean[idx]) / std[idx],
+                          (actions - mean[s:]) / std[s:]], dim=-1)
+
     def cost_inputs(self, next_states: torch.Tensor) -> torch.Tensor:
         """Raw next states -> the standardised entries the next-state cost net reads."""
         idx = self.cost_idx
@@ -162,8 +176,8 @@ class DynamicsModel(nn.Module):
         s = self.state_dim
         next_states = states + out[..., :s]  # eq. 5: s_{t+1} = s_t + f_theta(s_t, a_t)
         costs = out[..., s + 1]
-        if self.cost_net is not None:  # c_t = g(s_{t+1}) on the predicted next state
-            z = self.cost_net(self.cost_inputs(next_states))[..., 0]
+        if self.cost_net is not None:  # g(s_{t+1}) on the predicted next state, or h(s_t, a_t)
+            z = self.cost_net(self.cost_net_inputs(states, actions, next_states))[..., 0]
             costs = z if self.classifier else z * self.target_scaler.inverse_scale[-1] + \
                 self.target_scaler.mean[-1]
         if self.classifier:

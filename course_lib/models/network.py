@@ -22,7 +22,8 @@ INITS = ("default", "xavier", "normal", "zeros")
 LOSSES = ("mse", "mae", "huber")
 OPTIMIZERS = ("adam", "sgd", "rmsprop")
 COST_HEADS = ("regression", "classifier")
-COST_INPUTS = ("state_action", "next_state")
+COST_INPUTS = ("state_action", "next_state", "state_features")
+TEST_SPLITS = ("rows", "episodes")
 
 
 def _check_choice(name: str, value, choices: tuple[str, ...]) -> None:
@@ -43,6 +44,9 @@ class ModelConfig:
     optimizer: ``adam`` (thesis), ``sgd`` (with momentum) or ``rmsprop`` (section 2.5.4).
     lr, batch_size, epochs, weight_decay: as named (thesis: 1e-4, 128, 100, 0).
     test_fraction: held-out share of the data (thesis: 0.2, the 80/20 split).
+    test_split: ``rows`` (the thesis: a random 20% of the transitions) or ``episodes``
+        (whole episodes held out, `split_by_episode`: an honest test of places the model
+        has not seen, since neighbouring rows of an episode are near copies).
     cost_head: ``regression`` (the thesis: cost is one more MSE output) or ``classifier``
         (binary cross-entropy on "cost > 0", weighted by cost_pos_weight, or by
         n_safe / n_unsafe of the training split when cost_pos_weight is None).
@@ -59,8 +63,13 @@ class ModelConfig:
         (the predicted one when planning). The Goal1 cost depends on where the robot ends
         up, so g is a far simpler function than one of (s_t, a_t), and it cannot be fooled
         by a speed or an action the data never showed.
+        ``state_features``: c_t = h(s_t[cost_features], a_t), a network of its own that
+        reads only the chosen entries of the current state, and the action. The cost net
+        then cannot tell episodes apart by entries the cost does not depend on (the goal
+        lidar, the heading), which a cost net on all of (s, a) learns to do on random data,
+        where the robot stays near where each episode put it.
     cost_features: with ``next_state``, the state entries g sees (None: all of them), e.g.
-        the hazard lidar's 16 entries.
+        the hazard lidar's 16 entries; with ``state_features``, the entries h sees.
     cost_rotations: with ``next_state`` cost features that form one circular lidar, True
         trains g on every rotation of it: each epoch rolls each row's bins by a random
         number of positions. Being in a hazard does not depend on where around the robot
@@ -86,6 +95,7 @@ class ModelConfig:
     epochs: int = 100
     weight_decay: float = 0.0
     test_fraction: float = 0.2
+    test_split: str = "rows"
     cost_head: str = "regression"
     cost_pos_weight: float | None = None
     ensemble_size: int = 1
@@ -114,6 +124,7 @@ class ModelConfig:
         _check_choice("optimizer", self.optimizer, OPTIMIZERS)
         _check_choice("cost_head", self.cost_head, COST_HEADS)
         _check_choice("cost_input", self.cost_input, COST_INPUTS)
+        _check_choice("test_split", self.test_split, TEST_SPLITS)
         if self.cost_features is not None:
             feats = self.cost_features
             if isinstance(feats, (int, str)) or not len(feats) or not all(
@@ -121,9 +132,16 @@ class ModelConfig:
                 raise ValueError(f"cost_features: got {feats!r}, expected None or a non-empty "
                                  "sequence of state indices >= 0")
             self.cost_features = tuple(int(i) for i in feats)
-            if self.cost_input != "next_state":
-                raise ValueError("cost_features: only used with cost_input='next_state'; got "
-                                 f"cost_input={self.cost_input!r}")
+            if self.cost_input == "state_action":
+                raise ValueError("cost_features: only used with cost_input='next_state' or "
+                                 "'state_features'; got cost_input='state_action'")
+        if self.cost_input == "state_features" and self.cost_features is None:
+            raise ValueError("cost_features: cost_input='state_features' needs the state "
+                             "entries the cost net reads; got cost_features=None")
+        if self.cost_input == "state_features" and self.cost_rotations is True:
+            raise ValueError("cost_rotations: only with cost_input='next_state' (rolling a "
+                             "lidar is no symmetry once the velocity and the action are "
+                             "inputs too); got cost_input='state_features'")
         if self.cost_rotations is True and self.cost_features is None:
             raise ValueError("cost_rotations: needs cost_features (the lidar's entries, in "
                              "bin order); got cost_features=None")

@@ -20,7 +20,7 @@ import torch
 import torch.nn.functional as F
 
 from course_lib.config import check_positive
-from course_lib.models.data import ReplayBuffer, Transitions, split_indices
+from course_lib.models.data import ReplayBuffer, Transitions, split_by_episode, split_indices
 
 EVAL_CHUNK = 8192
 
@@ -182,7 +182,10 @@ def fit(model, data, epochs: int | None = None, warm_start: bool = True, progres
     t = as_transitions(data)
     _check_data(model, t)
     seed = cfg.seed if seed is None else seed
-    train_idx, test_idx = split_indices(len(t.rewards), cfg.test_fraction, seed)
+    if cfg.test_split == "episodes":
+        train_idx, test_idx = split_by_episode(t.episodes, cfg.test_fraction, seed)
+    else:
+        train_idx, test_idx = split_indices(len(t.rewards), cfg.test_fraction, seed)
     s_dim, device = model.state_dim, model.device
 
     x = np.concatenate([t.states, t.actions], axis=1).astype(np.float32)
@@ -201,10 +204,12 @@ def fit(model, data, epochs: int | None = None, warm_start: bool = True, progres
         xs = model.input_scaler.transform(torch.from_numpy(x[idx]).to(device))
         return xs, model.target_scaler.transform(torch.from_numpy(y[idx]).to(device))
 
-    def cost_prepared(idx):  # the next-state cost net's inputs (None without one)
+    def cost_prepared(idx):  # the own cost net's inputs (None without one)
         if model.cost_net is None:
             return None
-        return model.cost_inputs(torch.from_numpy(np.asarray(t.next_states[idx])).to(device))
+        def part(a):
+            return torch.from_numpy(np.asarray(a[idx], dtype=np.float32)).to(device)
+        return model.cost_net_inputs(part(t.states), part(t.actions), part(t.next_states))
 
     train_idx = onpolicy_rows(train_idx, t.iterations, cfg.onpolicy_repeat)
     x_train, y_train = prepared(train_idx)

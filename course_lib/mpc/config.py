@@ -47,6 +47,7 @@ class RunConfig:
     batch_size: int = 128
     epochs: int = 100
     test_fraction: float = 0.2
+    test_split: str = "rows"          # or "episodes": whole episodes held out
     warm_start: bool = True           # retrain from the previous weights each iteration
     cost_head: str = "regression"     # or "classifier" (class-weighted cross-entropy)
     cost_pos_weight: float | None = None
@@ -54,9 +55,10 @@ class RunConfig:
     separate_reward: bool = False     # the reward gets a network of its own
     separate_cost: bool = False       # the cost gets a network of its own
     cost_lookahead: int = 0           # near-miss cost label: any cost within n more steps
-    cost_input: str = "state_action"  # or next_state: c_t = g(s_{t+1}), a net of its own
-    cost_features: str | list | None = None  # next_state: the entries g reads (indices, or
-                                             # a key of the env's obs_layout)
+    cost_input: str = "state_action"  # or next_state: c_t = g(s_{t+1}), a net of its own;
+                                      # or state_features: c_t = h(s_t[features], a_t)
+    cost_features: str | list | None = None  # the entries g / h reads: indices, or keys of
+                                             # the env's obs_layout ("hazards_lidar,gyro")
     cost_rotations: bool = False      # train g on every rotation of a lidar's bins
     onpolicy_repeat: int = 1          # MPC rows repeated this often in training
     model_extra: dict = field(default_factory=dict)
@@ -152,22 +154,28 @@ class RunConfig:
         from course_lib.models import ModelConfig
 
         features = self.cost_features
-        if isinstance(features, str):
-            if obs_layout is None:
-                features = None
-            elif features not in obs_layout:
-                raise ValueError(f"cost_features: got {features!r}, expected indices or one "
-                                 f"of the env's observation parts {sorted(obs_layout)}")
+        named = isinstance(features, str) or (isinstance(features, (list, tuple)) and any(
+            isinstance(f, str) for f in features))
+        if named:
+            names = (features.split(",") if isinstance(features, str) else list(features))
+            names = [str(n).strip() for n in names]
+            if obs_layout is None:  # checked for form only; the run's env resolves them
+                features = [0] if self.cost_input == "state_features" else None
             else:
-                part = obs_layout[features]
-                features = list(range(part.start, part.stop))
-            if self.cost_input != "next_state":
-                raise ValueError("cost_features: only used with cost_input='next_state'; got "
-                                 f"cost_input={self.cost_input!r}")
+                bad = [n for n in names if n not in obs_layout]
+                if bad:
+                    raise ValueError(f"cost_features: got {self.cost_features!r}, expected "
+                                     "indices or names (comma-separated) of the env's "
+                                     f"observation parts {sorted(obs_layout)}")
+                features = [i for n in names for i in range(obs_layout[n].start,
+                                                            obs_layout[n].stop)]
+            if self.cost_input == "state_action":
+                raise ValueError("cost_features: only used with cost_input='next_state' or "
+                                 "'state_features'; got cost_input='state_action'")
 
         own = {"separate_reward", "separate_cost", "cost_lookahead", "cost_input",
                "cost_features", "cost_rotations", "onpolicy_repeat", "hidden_sizes",
-               "activation", "lr", "batch_size", "epochs", "test_fraction", "cost_head",
+               "activation", "lr", "batch_size", "epochs", "test_fraction", "test_split", "cost_head",
                "cost_pos_weight", "ensemble_size", "seed", "device"}
         clash = sorted(set(self.model_extra) & own)
         if clash:
@@ -178,6 +186,7 @@ class RunConfig:
         return ModelConfig(
             hidden_sizes=tuple(self.hidden_sizes), activation=self.activation, lr=self.lr,
             batch_size=self.batch_size, epochs=self.epochs, test_fraction=self.test_fraction,
+            test_split=self.test_split,
             cost_head=self.cost_head, cost_pos_weight=self.cost_pos_weight,
             ensemble_size=self.ensemble_size, seed=self.seed, device=self.device,
             separate_reward=self.separate_reward, separate_cost=self.separate_cost,

@@ -40,7 +40,10 @@ def make_model(config: RunConfig, state_dim: int, action_dim: int, env=None):
     from course_lib.models import DynamicsModel
 
     layout = getattr(env, "obs_layout", None) if env is not None else None
-    if isinstance(config.cost_features, str) and layout is None:
+    feats = config.cost_features
+    named = isinstance(feats, str) or (isinstance(feats, (list, tuple))
+                                       and any(isinstance(f, str) for f in feats))
+    if named and layout is None:
         raise ValueError(f"cost_features: got {config.cost_features!r}, but the env has no "
                          "obs_layout to look it up in; give state indices instead")
     return DynamicsModel(state_dim, action_dim, config.model_config(layout))
