@@ -198,20 +198,27 @@ def _probe_lines(study: Path) -> list[str]:
         rule = data["lidar_rule_onpolicy"]
         parts += ["### Which cost model sees the hazards the planner drives into", "",
                   f"Trained on {data['random_rows']:,} random transitions; tested on held-out "
-                  f"random data and on {data['onpolicy_rows']:,} transitions of the planner's "
+                  "random data, split two ways (a random 20% of the rows, as in the thesis, "
+                  "or 20% of the episodes held out whole), and on "
+                  f"{data['onpolicy_rows']:,} transitions of the planner's "
                   f"own episodes ({data['onpolicy_unsafe']} with cost), which no model saw. "
                   "Recall and precision at probability 0.5. For reference, the exact rule "
                   "'largest next hazard-lidar bin above 1 - r/3' has on-policy recall "
                   f"{rule['recall']:.2f} and precision {rule['precision']:.2f} (an action "
                   "block can touch a hazard and leave it again).", "",
-                  "| cost model | random: recall | random: precision | on-policy: recall | "
-                  "on-policy: precision | g on the true next state: recall |",
-                  "|---|---|---|---|---|---|"]
+                  "| cost model | random, rows held out: recall / precision | random, "
+                  "episodes held out: recall / precision | on-policy: recall / precision | "
+                  "g on the true next state: recall |",
+                  "|---|---|---|---|---|"]
+
+        def pair(v, key):
+            r = v.get(key)
+            return "" if r is None else f"{r['recall']:.2f} / {r['precision']:.2f}"
+
         for v in data["variants"]:
             true = v.get("onpolicy_true_next_state")
-            parts.append(f"| {v['variant']} | {v['heldout_random']['recall']:.2f} | "
-                         f"{v['heldout_random']['precision']:.2f} | "
-                         f"{v['onpolicy']['recall']:.2f} | {v['onpolicy']['precision']:.2f} | "
+            parts.append(f"| {v['variant']} | {pair(v, 'heldout_random')} | "
+                         f"{pair(v, 'heldout_random_episodes')} | {pair(v, 'onpolicy')} | "
                          f"{'' if true is None else format(true['recall'], '.2f')} |")
         parts.append("")
     return parts

@@ -81,6 +81,13 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
               {"run": "runs/b", "iteration": 1, "set": {"horizon": 5},
                "episodes": [ep(3, 10), ep(3, 30)]}]
     (study / "levers.jsonl").write_text("".join(json.dumps(r) + "\n" for r in levers))
+    score = lambda r, p: {"recall": r, "precision": p}  # noqa: E731
+    (study / "cost_models.json").write_text(json.dumps({
+        "random_rows": 100, "onpolicy_rows": 50, "onpolicy_unsafe": 5,
+        "lidar_rule_onpolicy": score(0.8, 1.0),
+        "variants": [{"variant": "own net", "heldout_random": score(0.75, 0.8),
+                      "heldout_random_episodes": score(0.05, 0.02),
+                      "onpolicy": score(0.02, 0.09)}]}))
     (study / "lessons.md").write_text("### What it teaches\n\nA lesson.")
     docs = tmp_path / "docs"
     collect(runs, docs / "runs")
@@ -93,6 +100,7 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     assert "| pm_best_s0 |" in text and "separate_cost=True" in text
     assert "| x, iteration 2 | cost_penalty=10 | 2 | 1.50 | 2.0 | 0.5 |" in text
     assert "A lesson." in text
+    assert "| own net | 0.75 / 0.80 | 0.05 / 0.02 | 0.02 / 0.09 |  |" in text
     # seed means 3 and 6 (return), 20 and 50 (cost); horizon 5: 1 and 3, 0 and 20
     assert "| none (the preset) | 2 x 2 | 4.50 ± 1.50 | 35.0 ± 15.0 (40) |" in text
     assert "| horizon=5 | 2 x 2 | 2.00 ± 1.00 | 10.0 ± 10.0 (5) | 1.0 ± 0.0 | -2.50 | -25.0 |" \
