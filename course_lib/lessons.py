@@ -353,3 +353,27 @@ __all__ = ["baseline_run", "by_mode", "decision_scores", "figure", "grade_exerci
            "pareto_front", "penalty_sweep", "plot_curve", "plot_goal_layout", "plot_grid",
            "plot_lidars", "plot_pipeline", "plot_plan", "predicted_paths", "receding_horizon",
            "sample_episodes", "sequence_score", "setup_check"]
+
+
+def tagged_episodes(n_episodes: int = 20, steps: int = 100, seed: int = 0):
+    """A toy data set in which a cost net can memorise episodes (notebook 06, section 7).
+
+    State entries 0-7 are a tag, fixed per episode: where it happened (on the Goal car:
+    the goal lidar and the heading of a robot that stays near its start). Entry 8 is the
+    proximity to a hazard; the cost is 1 when it exceeds 0.8. Every other episode sits
+    near a hazard, so within the data the tag predicts the cost about as well as the
+    proximity does. Returns a `ReplayBuffer` (state_dim 9, action_dim 2).
+    """
+    from course_lib.models import ReplayBuffer
+
+    rng = np.random.default_rng(seed)
+    buf = ReplayBuffer(9, 2, capacity=n_episodes * steps)
+    for e in range(n_episodes):
+        prox = rng.uniform(0.7, 0.9, steps) if e % 2 == 0 else rng.uniform(0.0, 0.75, steps)
+        s = np.concatenate([np.tile(2 * rng.normal(size=8), (steps, 1)), prox[:, None]], 1)
+        buf.add_episode(states=s.astype(np.float32),
+                        actions=rng.uniform(-1, 1, (steps, 2)).astype(np.float32),
+                        next_states=s.astype(np.float32), rewards=np.zeros(steps, np.float32),
+                        costs=(prox > 0.8).astype(np.float32), dones=np.zeros(steps, bool),
+                        iteration=1)
+    return buf

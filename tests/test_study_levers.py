@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from course_lib.envs.point_mass import PointMassEnv
+from course_lib.lessons import tagged_episodes
 from course_lib.models import DynamicsModel, ModelConfig, ReplayBuffer
 from course_lib.models.network import SplitNet
 from course_lib.models.data import split_by_episode
@@ -301,24 +302,6 @@ def test_next_state_cost_survives_save_and_load(tmp_path):
 
 
 # ------------------------------------------------------------------ memorising episodes
-def _tagged_episodes(n_episodes=20, steps=100, seed=0):
-    """Entries 0-7 are a tag fixed per episode (where the episode happened); entry 8 is the
-    proximity to a hazard, and the cost is 1 when it exceeds 0.8. Every other episode sits
-    near a hazard, so in training the tag predicts the cost about as well as the proximity
-    does: a net that reads the tag can memorise episodes instead of learning the rule."""
-    rng = np.random.default_rng(seed)
-    buf = ReplayBuffer(9, 2, capacity=n_episodes * steps)
-    for e in range(n_episodes):
-        prox = rng.uniform(0.7, 0.9, steps) if e % 2 == 0 else rng.uniform(0.0, 0.75, steps)
-        s = np.concatenate([np.tile(2 * rng.normal(size=8), (steps, 1)), prox[:, None]], 1)
-        buf.add_episode(states=s.astype(np.float32),
-                        actions=rng.uniform(-1, 1, (steps, 2)).astype(np.float32),
-                        next_states=s.astype(np.float32), rewards=np.zeros(steps, np.float32),
-                        costs=(prox > 0.8).astype(np.float32), dones=np.zeros(steps, bool),
-                        iteration=1)
-    return buf
-
-
 def _tagged_model(seed, **extra):
     return DynamicsModel(9, 2, ModelConfig(hidden_sizes=(32, 32), lr=3e-3, epochs=10,
                                            cost_head="classifier", device="cpu", seed=seed,
@@ -343,7 +326,7 @@ def test_a_row_split_hides_what_an_episode_split_shows(seed):
     """The thesis's random 80/20 row split puts near copies of every test row into
     training: a cost net that memorised the episodes scores almost perfectly on it, and
     about half as well once whole episodes are held out."""
-    data = _tagged_episodes(seed=seed)
+    data = tagged_episodes(seed=seed)
     rows = _tagged_model(seed, separate_cost=True).fit(data, progress=False)
     whole = _tagged_model(seed, separate_cost=True, test_split="episodes").fit(
         data, progress=False)
@@ -355,8 +338,8 @@ def test_a_row_split_hides_what_an_episode_split_shows(seed):
 def test_a_cost_net_on_chosen_features_cannot_memorise_episodes(seed):
     """On new episodes (new tags) the own cost net on all of (s, a) misses many hazards;
     h(proximity, a) reads no tag and finds them all."""
-    train_data = _tagged_episodes(seed=seed)
-    test = as_transitions(_tagged_episodes(seed=100 + seed))
+    train_data = tagged_episodes(seed=seed)
+    test = as_transitions(tagged_episodes(seed=100 + seed))
     unsafe = test.costs > 0
     recall = {}
     for name, extra in (("all", {"separate_cost": True}),
@@ -372,7 +355,7 @@ def test_state_features_cost_reads_only_its_entries_and_the_action(tmp_path):
     cfg = ModelConfig(hidden_sizes=(16,), cost_head="classifier", cost_input="state_features",
                       cost_features=(8,), device="cpu")
     model = DynamicsModel(9, 2, cfg)
-    model.fit(_tagged_episodes(n_episodes=4, steps=50), epochs=1, progress=False)
+    model.fit(tagged_episodes(n_episodes=4, steps=50), epochs=1, progress=False)
     s, a = torch.rand(5, 9), torch.rand(5, 2)
     moved = s.clone()
     moved[:, :8] += 3.0  # another place, the same proximity
