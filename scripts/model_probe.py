@@ -61,7 +61,9 @@ def main() -> None:
     agent = make_agent(cfg, model, env.action_space)
     res = []
     for i in range(args.episodes):
-        ep = run_episode(env, agent, seed=episode_seed(20_000, 1, "evaluate", i))
+        # the planner probes' episode seeds (those of seed 0 unchanged from before)
+        ep = run_episode(env, agent, seed=episode_seed(src.config().seed + 20_000, 1,
+                                                       "evaluate", i))
         res.append((ep.ep_return, ep.ep_cost, ep.goals))
         print(f"{args.name} {i}: return {ep.ep_return:.2f} cost {ep.ep_cost:.0f} goals "
               f"{ep.goals} plan {ep.plan_ms:.0f} ms", flush=True)

@@ -2,7 +2,8 @@
 # Issue 10's planner levers (docs/results.md, "Issue 10"): every setting over the same
 # three fixed models, so the differences are the planner's alone. Resumable (settings
 # already in levers.jsonl are skipped). About 5 min per setting and seed on one core.
-#   bash scripts/study_levers.sh
+#   bash scripts/study_levers.sh                 # every setting below
+#   bash scripts/study_levers.sh "" horizon=5    # only these (k=v,k=v; "" = unchanged)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
@@ -15,6 +16,7 @@ export OMP_WAIT_POLICY=PASSIVE
 LEVERS=(""  # in order of interest, so that a cut-off run has the most telling rows
   "planner=rs,samples=1600" "horizon=5" "planner=rce,cost_threshold=0.5"
   "objective=feasibility,cost_threshold=0.5" "horizon=15" "cost_penalty=10" "samples=100")
+[ $# -gt 0 ] && LEVERS=("$@")
 for setting in "${LEVERS[@]}"; do
   for name in car_heads_s0 car_best_s1 car_best_s2; do
     [ -f "$ROOT/$name/checkpoints/iter_001.pt" ] || continue
