@@ -180,14 +180,17 @@ def _probe_lines(study: Path) -> list[str]:
     path = study / "model_probe.jsonl"
     if path.exists():
         parts += ["### Other models, fitted on a run's data and planned with", "",
-                  "Each model is fitted on `car_heads_s0`'s data up to the iteration named "
-                  "(1: its 50 random episodes), then planned with CEM as in that run. "
+                  "Each model is fitted on a run's data (`car_heads_s0` unless named) up to "
+                  "the iteration named (1: its 50 random episodes), then planned with CEM as "
+                  "in that run. "
                   "'next-state cost' is g(next hazard lidar) trained on its rotations; "
                   "'as the run' keeps the run's own reward and cost networks.", "",
                   "| model | data through iteration | planner change | episodes | return | "
                   "cost | goals |", "|---|---|---|---|---|---|---|"]
         for r in _jsonl(path):
             kind = "as the run" if r.get("plain") else "next-state cost"
+            run = Path(str(r.get("run", "car_heads_s0"))).name
+            kind = kind if run == "car_heads_s0" else f"{run}: {kind}"
             parts.append(f"| {kind}, {_kv(r['model'])} | {r.get('data_iterations', 1)} | "
                          f"{_kv(r['plan'])} | {len(r['episodes'])} | {r['return']:.2f} | "
                          f"{r['cost']:.1f} | {r['goals']:.1f} |")

@@ -68,7 +68,7 @@ def main() -> None:
         print(f"{args.name} {i}: return {ep.ep_return:.2f} cost {ep.ep_cost:.0f} goals "
               f"{ep.goals} plan {ep.plan_ms:.0f} ms", flush=True)
     r = np.array(res, dtype=np.float64)
-    line = {"name": args.name, "model": args.model, "plan": args.plan, "fit_s": fit_s,
+    line = {"name": args.name, "run": str(args.run), "model": args.model, "plan": args.plan, "fit_s": fit_s,
             "plain": args.plain, "data_iterations": args.data_iterations,
             "recall": curve.cost_recall[-1], "precision": curve.cost_precision[-1],
             "return": r[:, 0].mean(), "cost": r[:, 1].mean(), "goals": r[:, 2].mean(),
