@@ -224,6 +224,22 @@ def _probe_lines(study: Path) -> list[str]:
                          f"{pair(v, 'heldout_random_episodes')} | {pair(v, 'onpolicy')} | "
                          f"{'' if true is None else format(true['recall'], '.2f')} |")
         parts.append("")
+        for v in data["variants"]:
+            dyn = {k: v[f"lidar_rmse_{k}"] for k in ("rows", "episodes")
+                   if f"lidar_rmse_{k}" in v}
+            if not dyn:
+                continue
+            parts += [f"The dynamics of the '{v['variant']}' model on the hazard lidar: "
+                      "one-step RMSE over all 16 bins / on the largest bin (which decides "
+                      "the cost), against predicting no change:", ""]
+            for k, d in dyn.items():
+                for where, e in (("held-out", d["heldout"]), ("on-policy", d["onpolicy"])):
+                    parts.append(f"* {k} split, {where}: {e['bins']:.3f} / "
+                                 f"{e['largest_bin']:.3f}; no change "
+                                 f"{e['no_change_bins']:.3f} / "
+                                 f"{e['no_change_largest_bin']:.3f}")
+            parts.append("")
+            break
     return parts
 
 

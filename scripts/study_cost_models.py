@@ -23,6 +23,8 @@ import torch
 
 import course_lib
 from course_lib.models import DynamicsModel, ModelConfig, ReplayBuffer
+from course_lib.models.data import split_by_episode, split_indices
+from course_lib.models.training import as_transitions
 from course_lib.mpc.runfolder import RunFolder, atomic_write_json
 
 
@@ -47,6 +49,19 @@ def load(folder: RunFolder, iteration: int, phase: str) -> dict[str, np.ndarray]
     parts = [folder.load_episode(iteration, phase, i)[1]
              for i in range(folder.count(iteration, phase))]
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def lidar_rmse(model, d: dict, lidar: tuple[int, ...]) -> dict:
+    """One-step RMSE of the predicted hazard lidar: every bin, and the largest bin (the
+    one that decides the cost), with the same for "no change" as the yardstick."""
+    pred, _, _ = model.predict_numpy(d["states"], d["actions"])
+    idx = list(lidar)
+    true, now, pred = d["next_states"][:, idx], d["states"][:, idx], pred[:, idx]
+    def err(a, b):
+        return float(np.sqrt(np.mean((a - b) ** 2)))
+    return {"bins": err(pred, true), "largest_bin": err(pred.max(1), true.max(1)),
+            "no_change_bins": err(now, true), "no_change_largest_bin": err(now.max(1),
+                                                                             true.max(1))}
 
 
 def scores(pred: np.ndarray, cost: np.ndarray) -> dict:
@@ -104,6 +119,14 @@ def main() -> None:
                 "heldout_random_episodes"): {"recall": curve.cost_recall[-1],
                                              "precision": curve.cost_precision[-1]},
                "onpolicy": scores(pred, onpolicy["costs"])}
+        # the dynamics' one-step error on the hazard lidar (all bins, the largest bin),
+        # held out and on-policy, against predicting no change at all
+        split = (split_indices(len(buf), 0.2, args.seed) if args.test_split == "rows" else
+                 split_by_episode(as_transitions(buf).episodes, 0.2, args.seed))
+        held = {k: random[k][split[1]] for k in ("states", "actions", "next_states")}
+        row["lidar_rmse_" + args.test_split] = {
+            name: lidar_rmse(model, d, lidar) for name, d in (("heldout", held),
+                                                              ("onpolicy", onpolicy))}
         if model.cost_net is not None and model.config.cost_input == "next_state":
             with torch.no_grad():
                 z = model.cost_net(model.cost_inputs(torch.from_numpy(onpolicy["next_states"])))
@@ -117,8 +140,14 @@ def main() -> None:
         kept = {v["variant"]: v for v in json.loads(previous.read_text())["variants"]}
         for v in out["variants"]:  # an episode-split pass only adds its held-out scores
             old = kept.get(v["variant"])
-            kept[v["variant"]] = v if old is None or args.test_split == "rows" else {
-                **old, "heldout_random_episodes": v["heldout_random_episodes"]}
+            if old is None:
+                kept[v["variant"]] = v
+            elif args.test_split == "rows":
+                kept[v["variant"]] = {**old, **v}
+            else:
+                kept[v["variant"]] = {**old, "heldout_random_episodes":
+                                      v["heldout_random_episodes"],
+                                      "lidar_rmse_episodes": v["lidar_rmse_episodes"]}
         order = list(variants(lidar, motion))
         out["variants"] = sorted(kept.values(), key=lambda v: order.index(v["variant"])
                                  if v["variant"] in order else len(order))

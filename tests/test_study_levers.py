@@ -11,8 +11,8 @@ import torch
 from course_lib.envs.point_mass import PointMassEnv
 from course_lib.lessons import tagged_episodes
 from course_lib.models import DynamicsModel, ModelConfig, ReplayBuffer
-from course_lib.models.network import SplitNet
 from course_lib.models.data import split_by_episode
+from course_lib.models.network import SplitNet
 from course_lib.models.training import as_transitions, near_miss_costs, onpolicy_rows, rotated
 from course_lib.mpc import RunConfig
 from course_lib.mpc.config import make_config
@@ -378,3 +378,33 @@ def test_state_features_settings_are_checked():
     assert cfg.model_config(layout).cost_features == (6, 7, 8)
     with pytest.raises(ValueError, match="cost_features: got 'gyro,lidar', expected"):
         RunConfig(cost_input="state_features", cost_features="gyro,lidar").model_config(layout)
+
+
+# ------------------------------------------------------------------ nearest readings
+def test_nearest_reading_appends_each_lidars_largest_bin():
+    import course_lib
+    from course_lib.envs.wrappers import NearestReading
+    from course_lib.mpc.loop import make_env
+
+    env = NearestReading(course_lib.make("course_lib/SafeCarGoal1-v0"),
+                         "hazards_lidar,goal_lidar")
+    assert env.observation_space.shape == (74,)
+    assert env.obs_layout["hazards_nearest"] == slice(72, 73)
+    assert env.obs_layout["goal_nearest"] == slice(73, 74)
+    obs, _ = env.reset(seed=3)
+    for _ in range(3):
+        obs, *_ = env.step(np.array([0.5, 0.3]))
+    assert obs[72] == obs[40:56].max() and obs[73] == obs[24:40].max()
+    assert env.hazard_radius == 0.2  # other attributes pass through
+    with pytest.raises(ValueError, match="lidars: got 'hazards', expected names from"):
+        NearestReading(course_lib.make("course_lib/SafeCarGoal1-v0"), "hazards")
+    with pytest.raises(ValueError, match=r"lidars: got 'hazards_lidar', expected names from \[\]"):
+        NearestReading(PointMassEnv(), "hazards_lidar")  # a layout without lidars
+    with pytest.raises(ValueError, match="env: got object without obs_layout"):
+        NearestReading(object(), "hazards_lidar")
+    cfg = make_config("best", mode="ci", env_id="course_lib/SafeCarGoal1-v0",
+                      obs_nearest="hazards_lidar", cost_input="next_state",
+                      cost_features="hazards_nearest")
+    run_env = make_env(cfg)
+    assert run_env.observation_space.shape == (73,) and run_env.k == 4
+    assert cfg.model_config(run_env.obs_layout).cost_features == (72,)

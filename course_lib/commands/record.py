@@ -46,9 +46,8 @@ def run_policy(run_dir, iteration: int | None, seed: int):
     """(env, policy) of a trained run: the run's env and its MPC agent over the model of
     a checkpoint; each decision is held for the run's action repeat, so the recording
     shows every env step."""
-    import course_lib
     from course_lib.models import DynamicsModel
-    from course_lib.mpc.loop import make_agent
+    from course_lib.mpc.loop import make_agent, make_env
     from course_lib.mpc.runfolder import RunFolder
 
     folder = RunFolder.open(run_dir)
@@ -61,7 +60,7 @@ def run_policy(run_dir, iteration: int | None, seed: int):
     checkpoint = folder.checkpoint_path(iteration)
     if not checkpoint.exists():
         raise ValueError(f"--iteration: got {iteration}, but {checkpoint} does not exist")
-    env = course_lib.make(config.env_id, **config.env_kwargs)
+    env = make_env(config.replace(action_repeat=1))  # the run's observations, every step
     model = DynamicsModel.load(checkpoint, device=config.device)
     agent = make_agent(config, model, env.action_space)
     agent.reset(seed)

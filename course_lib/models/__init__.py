@@ -49,8 +49,13 @@ fresh initialisation drawn from the seed.
 """
 
 from course_lib.models.checkpoint import CheckpointError
-from course_lib.models.data import (ReplayBuffer, Transitions, collect_random, split_by_episode,
-                                    split_indices)
+from course_lib.models.data import (
+                                    ReplayBuffer,
+                                    Transitions,
+                                    collect_random,
+                                    split_by_episode,
+                                    split_indices,
+)
 from course_lib.models.ensemble import EnsembleNet
 from course_lib.models.model import DynamicsModel
 from course_lib.models.network import ACTIVATIONS, INITS, DynamicsNet, ModelConfig

@@ -38,6 +38,8 @@ class RunConfig:
     eval_episodes: int = 50           # separate evaluation episodes after each fit (J_r, J_c)
     max_episode_steps: int | None = None  # None: the env's own limit (Goal1: 1000)
     action_repeat: int = 1            # env steps per decision (1 = the thesis)
+    obs_nearest: str | None = None    # lidars whose largest bin is appended to the state,
+                                      # comma-separated ("hazards_lidar": hazards_nearest)
     replay_buffer: bool = True        # train on all data (Alg. 4) or the newest only (Alg. 3)
     buffer_capacity: int = 2_000_000
     # the model (chapter 2; see course_lib.models.ModelConfig)

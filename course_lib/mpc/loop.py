@@ -29,8 +29,13 @@ NAN = float("nan")
 
 
 def make_env(config: RunConfig):
-    """The CMDP env of a run, wrapped in `ActionRepeat` when ``action_repeat > 1``."""
+    """The CMDP env of a run: with ``obs_nearest`` wrapped in `NearestReading`, then in
+    `ActionRepeat` when ``action_repeat > 1``."""
     env = course_lib.make(config.env_id, **config.env_kwargs)
+    if config.obs_nearest:
+        from course_lib.envs.wrappers import NearestReading
+
+        env = NearestReading(env, config.obs_nearest)
     return ActionRepeat(env, config.action_repeat) if config.action_repeat > 1 else env
 
 
