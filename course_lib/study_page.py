@@ -157,6 +157,29 @@ def _lever_lines(study: Path) -> list[str]:
     return lines + [""]
 
 
+def _foresight_lines(study: Path) -> list[str]:
+    path = study / "foresight.jsonl"
+    if not path.exists():
+        return []
+    lines = ["### How far ahead the model sees a hazard coming", "",
+             "Every hazard entry in the MPC episodes named, replayed open loop through the "
+             "model from k decisions before it with the actions really taken "
+             "(`scripts/study_foresight.py`): the predicted nearest-hazard reading at the "
+             "entry (the truth is above 0.933 = 1 - 0.2/3), the share of rollouts that "
+             "predict being inside, and the predicted cost summed over the window (the "
+             "truth is at least 1).", ""]
+    for r in _jsonl(path):
+        lines += [f"Model {r['model']}, on {r['data']} ({r['entries']} entries):", "",
+                  "| k decisions ahead | predicted reading | true reading | "
+                  "predicted inside | predicted cost over the window |",
+                  "|---|---|---|---|---|"]
+        lines += [f"| {x['k']} | {x['predicted_nearest']:.3f} | {x['true_nearest']:.3f} | "
+                  f"{x['share_predicted_inside']:.2f} | {x['predicted_cost_sum']:.2f} |"
+                  for x in r["rows"]]
+        lines.append("")
+    return lines
+
+
 def _probe_lines(study: Path) -> list[str]:
     parts = _lever_lines(study)
     path = study / "planner_probe.jsonl"
@@ -240,7 +263,7 @@ def _probe_lines(study: Path) -> list[str]:
                                  f"{e['no_change_largest_bin']:.3f}")
             parts.append("")
             break
-    return parts
+    return parts + _foresight_lines(study)
 
 
 def _kv(d: dict) -> str:

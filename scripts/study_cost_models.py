@@ -32,6 +32,11 @@ def variants(lidar: tuple[int, ...], motion: tuple[int, ...]) -> dict[str, dict]
     nxt = {"separate_reward": True, "cost_input": "next_state"}
     feats = {"separate_reward": True, "cost_input": "state_features"}
     return {
+        # obs_nearest: the state gains the largest hazard bin (index 72) as its own entry
+        "g(next nearest hazard), state + nearest": {**nxt, "cost_features": (NEAREST,),
+                                                    "nearest": True},
+        "h(nearest hazard, a), state + nearest": {**feats, "cost_features": (NEAREST,),
+                                                  "nearest": True},
         "h(hazard lidar, a)": {**feats, "cost_features": lidar},
         "h(hazard lidar, velocity, gyro, a)": {**feats, "cost_features": lidar + motion},
         "shared network (cost 1 of 74 targets)": {},
@@ -51,6 +56,19 @@ def load(folder: RunFolder, iteration: int, phase: str) -> dict[str, np.ndarray]
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
+NEAREST = 72  # the appended entry of obs_nearest="hazards_lidar" on the Car's 72
+
+
+def with_nearest(d: dict, lidar: tuple[int, ...]) -> dict:
+    """The transitions as `NearestReading` would have given them: states and next states
+    with their largest hazard bin appended."""
+    idx = list(lidar)
+    out = dict(d)
+    for key in ("states", "next_states"):
+        out[key] = np.concatenate([d[key], d[key][:, idx].max(1, keepdims=True)], 1)
+    return out
+
+
 def lidar_rmse(model, d: dict, lidar: tuple[int, ...]) -> dict:
     """One-step RMSE of the predicted hazard lidar: every bin, and the largest bin (the
     one that decides the cost), with the same for "no change" as the yardstick."""
@@ -59,9 +77,13 @@ def lidar_rmse(model, d: dict, lidar: tuple[int, ...]) -> dict:
     true, now, pred = d["next_states"][:, idx], d["states"][:, idx], pred[:, idx]
     def err(a, b):
         return float(np.sqrt(np.mean((a - b) ** 2)))
-    return {"bins": err(pred, true), "largest_bin": err(pred.max(1), true.max(1)),
-            "no_change_bins": err(now, true), "no_change_largest_bin": err(now.max(1),
-                                                                             true.max(1))}
+    out = {"bins": err(pred, true), "largest_bin": err(pred.max(1), true.max(1)),
+           "no_change_bins": err(now, true), "no_change_largest_bin": err(now.max(1),
+                                                                            true.max(1))}
+    if model.state_dim > NEAREST:  # the nearest reading predicted as an entry of its own
+        full, _, _ = model.predict_numpy(d["states"], d["actions"])
+        out["nearest_entry"] = err(full[:, NEAREST], d["next_states"][:, NEAREST])
+    return out
 
 
 def scores(pred: np.ndarray, cost: np.ndarray) -> dict:
@@ -96,6 +118,9 @@ def main() -> None:
     buf = ReplayBuffer(random["states"].shape[1], random["actions"].shape[1],
                        capacity=len(random["costs"]))
     buf.add_episode(**random, iteration=1)
+    random_n, onpolicy_n = with_nearest(random, lidar), with_nearest(onpolicy, lidar)
+    nbuf = ReplayBuffer(buf.state_dim + 1, buf.action_dim, capacity=len(random["costs"]))
+    nbuf.add_episode(**random_n, iteration=1)
     rule = onpolicy["next_states"][:, lidar].max(1) > 1 - env.hazard_radius / 3.0
     out = {"run": str(args.run), "action_repeat": cfg.action_repeat,
            "random_rows": int(len(random["costs"])), "onpolicy_rows": int(len(onpolicy["costs"])),
@@ -108,10 +133,13 @@ def main() -> None:
         base = {"hidden_sizes": tuple(cfg.hidden_sizes), "lr": cfg.lr, "epochs": args.epochs,
                 "cost_head": "classifier", "cost_pos_weight": 5.0, "device": "cpu",
                 "seed": args.seed, "test_split": args.test_split}
-        model = DynamicsModel(buf.state_dim, buf.action_dim, ModelConfig(**{**base, **extra}))
+        extra = dict(extra)
+        near = extra.pop("nearest", False)
+        data, onp = (nbuf, onpolicy_n) if near else (buf, onpolicy)
+        model = DynamicsModel(data.state_dim, data.action_dim, ModelConfig(**{**base, **extra}))
         start = time.perf_counter()
-        curve = model.fit(buf, progress=False)
-        _, _, pred = model.predict_numpy(onpolicy["states"], onpolicy["actions"])
+        curve = model.fit(data, progress=False)
+        _, _, pred = model.predict_numpy(onp["states"], onp["actions"])
         row = {"variant": name, "settings": {k: (list(v) if isinstance(v, tuple) else v)
                                              for k, v in extra.items() if k != "cost_features"},
                "fit_s": time.perf_counter() - start,
@@ -123,13 +151,14 @@ def main() -> None:
         # held out and on-policy, against predicting no change at all
         split = (split_indices(len(buf), 0.2, args.seed) if args.test_split == "rows" else
                  split_by_episode(as_transitions(buf).episodes, 0.2, args.seed))
-        held = {k: random[k][split[1]] for k in ("states", "actions", "next_states")}
+        rnd = random_n if near else random
+        held = {k: rnd[k][split[1]] for k in ("states", "actions", "next_states")}
         row["lidar_rmse_" + args.test_split] = {
-            name: lidar_rmse(model, d, lidar) for name, d in (("heldout", held),
-                                                              ("onpolicy", onpolicy))}
+            where: lidar_rmse(model, d, lidar) for where, d in (("heldout", held),
+                                                                ("onpolicy", onp))}
         if model.cost_net is not None and model.config.cost_input == "next_state":
             with torch.no_grad():
-                z = model.cost_net(model.cost_inputs(torch.from_numpy(onpolicy["next_states"])))
+                z = model.cost_net(model.cost_inputs(torch.from_numpy(onp["next_states"])))
             row["onpolicy_true_next_state"] = scores(torch.sigmoid(z[:, 0]).numpy(),
                                                      onpolicy["costs"])
         out["variants"].append(row)

@@ -88,6 +88,10 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
         "variants": [{"variant": "own net", "heldout_random": score(0.75, 0.8),
                       "heldout_random_episodes": score(0.05, 0.02),
                       "onpolicy": score(0.02, 0.09)}]}))
+    (study / "foresight.jsonl").write_text(json.dumps({
+        "model": "m, iteration 1", "data": "d, iteration 2 (MPC)", "entries": 3,
+        "rows": [{"k": 2, "n": 3, "predicted_nearest": 0.9, "true_nearest": 0.95,
+                  "share_predicted_inside": 0.25, "predicted_cost_sum": 0.5}]}) + "\n")
     (study / "lessons.md").write_text("### What it teaches\n\nA lesson.")
     docs = tmp_path / "docs"
     collect(runs, docs / "runs")
@@ -101,6 +105,7 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     assert "| x, iteration 2 | cost_penalty=10 | 2 | 1.50 | 2.0 | 0.5 |" in text
     assert "A lesson." in text
     assert "| own net | 0.75 / 0.80 | 0.05 / 0.02 | 0.02 / 0.09 |  |" in text
+    assert "| 2 | 0.900 | 0.950 | 0.25 | 0.50 |" in text
     # seed means 3 and 6 (return), 20 and 50 (cost); horizon 5: 1 and 3, 0 and 20
     assert "| none (the preset) | 2 x 2 | 4.50 ± 1.50 | 35.0 ± 15.0 (40) |" in text
     assert "| horizon=5 | 2 x 2 | 2.00 ± 1.00 | 10.0 ± 10.0 (5) | 1.0 ± 0.0 | -2.50 | -25.0 |" \

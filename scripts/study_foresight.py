@@ -1,0 +1,89 @@
+"""How far ahead does a learned model see a hazard coming? (issue 10's study)
+
+For every hazard entry in a run's MPC episodes (the first costly decision after a safe
+one), the model is rolled out open loop from k decisions before the entry with the
+actions that were really taken, k = 1..8. Reported per k: the predicted nearest-hazard
+reading at the entry against the true one, the share of rollouts that predict being
+inside (reading above 1 - r/3), and the predicted cost summed over the window (the true
+sum is at least 1). The model must see the nearest reading as a state entry
+(``obs_nearest="hazards_lidar"``); episodes saved without it get it appended here.
+Appends one JSON line per (model, data) to ``--out``.
+
+    .venv/bin/python scripts/study_foresight.py runs/study/car_near_g_s0 --iteration 1 \\
+        --data runs/study/car_heads_s0 --data-iteration 2 --out runs/study/foresight.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from course_lib.models import DynamicsModel
+from course_lib.mpc.runfolder import RunFolder
+
+LIDAR = slice(40, 56)  # the Car's hazard lidar
+NEAREST = 72           # the appended nearest-hazard entry
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("model_run")
+    p.add_argument("--iteration", type=int, required=True, help="the model's checkpoint")
+    p.add_argument("--data", required=True, help="the run whose MPC episodes are replayed")
+    p.add_argument("--data-iteration", type=int, required=True)
+    p.add_argument("--max-k", type=int, default=8)
+    p.add_argument("--out", required=True)
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    model = DynamicsModel.load(RunFolder.open(args.model_run).checkpoint_path(args.iteration),
+                               device="cpu")
+    if model.state_dim <= NEAREST:
+        raise ValueError(f"model_run: its model has {model.state_dim} state entries, expected "
+                         "a run with obs_nearest='hazards_lidar' (73)")
+    data = RunFolder.open(args.data)
+    inside = 1.0 - 0.2 / 3.0
+    per_k = {k: {"pred": [], "true": [], "cost": []} for k in range(1, args.max_k + 1)}
+    entries = 0
+    for i in range(data.count(args.data_iteration, "mpc")):
+        ep = data.load_episode(args.data_iteration, "mpc", i)[1]
+        s, a, s1, c = ep["states"], ep["actions"], ep["next_states"], ep["costs"]
+        if s.shape[1] == NEAREST:
+            s = np.concatenate([s, s[:, LIDAR].max(1, keepdims=True)], 1)
+            s1 = np.concatenate([s1, s1[:, LIDAR].max(1, keepdims=True)], 1)
+        s, a, s1 = (x.astype(np.float32) for x in (s, a, s1))
+        starts = [t for t in range(1, len(c)) if c[t] > 0 and c[t - 1] == 0]
+        entries += len(starts)
+        for te in starts:
+            for k in per_k:
+                t0 = te - k + 1
+                if t0 < 0:
+                    continue
+                state, total = torch.from_numpy(s[t0:t0 + 1]), 0.0
+                with torch.no_grad():
+                    for u in range(t0, te + 1):
+                        pred = model.predict(state, torch.from_numpy(a[u:u + 1]))
+                        state, total = pred.next_states, total + float(pred.costs[0])
+                per_k[k]["pred"].append(float(state[0, NEAREST]))
+                per_k[k]["true"].append(float(s1[te, NEAREST]))
+                per_k[k]["cost"].append(total)
+    rows = []
+    for k, v in per_k.items():
+        pred = np.asarray(v["pred"])
+        rows.append({"k": k, "n": len(pred), "predicted_nearest": float(pred.mean()),
+                     "true_nearest": float(np.mean(v["true"])),
+                     "share_predicted_inside": float((pred > inside).mean()),
+                     "predicted_cost_sum": float(np.mean(v["cost"]))})
+    line = {"model": f"{Path(args.model_run).name}, iteration {args.iteration}",
+            "data": f"{Path(args.data).name}, iteration {args.data_iteration} (MPC)",
+            "entries": entries, "rows": rows}
+    with open(args.out, "a") as fh:
+        fh.write(json.dumps(line) + "\n")
+    print(json.dumps(line))
+
+
+if __name__ == "__main__":
+    main()
