@@ -231,7 +231,10 @@ def _probe_lines(study: Path) -> list[str]:
                   "Recall and precision at probability 0.5. For reference, the exact rule "
                   "'largest next hazard-lidar bin above 1 - r/3' has on-policy recall "
                   f"{rule['recall']:.2f} and precision {rule['precision']:.2f} (an action "
-                  "block can touch a hazard and leave it again).", "",
+                  "block can touch a hazard and leave it again)." + (
+                      " Mean planar speed: {random:.2f} m/s in the random data, {onpolicy:.2f} "
+                      "on the planner's trajectories.".format(**data["mean_speed"])
+                      if "mean_speed" in data else ""), "",
                   "| cost model | random, rows held out: recall / precision | random, "
                   "episodes held out: recall / precision | on-policy: recall / precision | "
                   "g on the true next state: recall |",

@@ -122,10 +122,14 @@ def main() -> None:
     nbuf = ReplayBuffer(buf.state_dim + 1, buf.action_dim, capacity=len(random["costs"]))
     nbuf.add_episode(**random_n, iteration=1)
     rule = onpolicy["next_states"][:, lidar].max(1) > 1 - env.hazard_radius / 3.0
+    vel = env.obs_layout["velocimeter"]
+    speed = slice(vel.start, vel.start + 2)  # planar speed in the body frame
     out = {"run": str(args.run), "action_repeat": cfg.action_repeat,
            "random_rows": int(len(random["costs"])), "onpolicy_rows": int(len(onpolicy["costs"])),
            "onpolicy_unsafe": int((onpolicy["costs"] > 0).sum()),
            "lidar_rule_onpolicy": scores(rule.astype(float), onpolicy["costs"]),
+           "mean_speed": {name: float(np.linalg.norm(d["states"][:, speed], axis=1).mean())
+                          for name, d in (("random", random), ("onpolicy", onpolicy))},
            "variants": []}
     for name, extra in variants(lidar, motion).items():
         if args.only and not any(word in name for word in args.only):
