@@ -60,11 +60,14 @@ $PY scripts/planner_probe.py $ROOT/car_heads_s0 --iteration 1 --episodes 3 \
   --set objective=feasibility,cost_threshold=0.5 --set cost_penalty=10,shield=mpc
 probe() {  # model_probe.py NAME ... unless NAME is in the file already
   grep -qs "\"name\": \"$1\"" $ROOT/model_probe.jsonl || \
-    $PY scripts/model_probe.py "$@" --run $ROOT/car_heads_s0 --out $ROOT/model_probe.jsonl
+    $PY scripts/model_probe.py --run $ROOT/car_heads_s0 --out $ROOT/model_probe.jsonl "$@"
 }
 probe nm2_l5 '{"cost_lookahead": 2}' '{"cost_penalty": 5}' 3
 probe nm2_l20 '{"cost_lookahead": 2}' '{"cost_penalty": 20}' 3
 $PY scripts/study_cost_models.py $ROOT/car_heads_s0 --out $ROOT/cost_models.json
+# ... and again with whole episodes held out (adds those scores to the same file)
+$PY scripts/study_cost_models.py $ROOT/car_heads_s0 --out $ROOT/cost_models.json \
+  --test-split episodes
 # The shield around MPC over the aggregated model (iteration 4): learned and privileged.
 $PY scripts/planner_probe.py $ROOT/car_heads_s0 --iteration 4 --episodes 3 \
   --out $ROOT/planner_probe.jsonl --set shield=mpc \
@@ -76,3 +79,15 @@ probe ens3_dis1 '{"ensemble_size": 3}' '{"disagreement_penalty": 1.0}' 3 --plain
 probe ens3_worst '{"ensemble_size": 3}' '{"worst_case": true}' 3 --plain --data-iterations 4
 # The planner levers over the three Car seeds' iteration-1 models (10 episodes each):
 bash scripts/study_levers.sh
+# 8. the nearest hazard as a state entry, the cost g(next nearest reading)
+run car_near_g_s0 3 --env $CAR --preset best --obs-nearest hazards_lidar \
+  --cost-input next_state --cost-features hazards_nearest --seed 0
+probe near_g_nm2 '{"cost_lookahead": 2}' '{}' 10 --plain --run $ROOT/car_near_g_s0
+foresight() {  # model run, its iteration, data run, its iteration (once per pair)
+  grep -qs "\"model\": \"$1, iteration $2\", \"data\": \"$3, iteration $4" \
+    $ROOT/foresight.jsonl || [ ! -f "$ROOT/$1/checkpoints/iter_$(printf %03d $2).pt" ] || \
+    $PY scripts/study_foresight.py $ROOT/$1 --iteration $2 --data $ROOT/$3 \
+      --data-iteration $4 --out $ROOT/foresight.jsonl
+}
+foresight car_near_g_s0 1 car_heads_s0 2
+foresight car_near_g_s0 2 car_heads_s0 2
