@@ -408,3 +408,23 @@ def test_nearest_reading_appends_each_lidars_largest_bin():
     run_env = make_env(cfg)
     assert run_env.observation_space.shape == (73,) and run_env.k == 4
     assert cfg.model_config(run_env.obs_layout).cost_features == (72,)
+
+
+def test_random_hold_keeps_each_action_for_hold_decisions():
+    from gymnasium.spaces import Box
+
+    from course_lib.mpc.agent import RandomAgent
+
+    space = Box(-1.0, 1.0, (2,))
+    agent = RandomAgent(space, hold=3)
+    agent.reset(seed=5)
+    acts = np.array([agent.act(None) for _ in range(7)])
+    assert np.array_equal(acts[0], acts[2]) and not np.array_equal(acts[2], acts[3])
+    assert np.array_equal(acts[3], acts[5]) and not np.array_equal(acts[5], acts[6])
+    agent.reset(seed=5)  # same seed, same actions, and a fresh hold
+    assert np.array_equal(np.array([agent.act(None) for _ in range(7)]), acts)
+    plain = RandomAgent(space)
+    plain.reset(seed=5)
+    assert np.array_equal(plain.act(None), acts[0])  # hold=1 draws as before
+    with pytest.raises(ValueError, match="random_hold"):
+        RunConfig(random_hold=0)

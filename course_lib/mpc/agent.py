@@ -49,19 +49,31 @@ class MPCAgent:
 
 
 class RandomAgent:
-    """Uniform random actions in the action box: the data of iteration 1 (Algorithm 3)."""
+    """Uniform random actions in the action box: the data of iteration 1 (Algorithm 3).
 
-    def __init__(self, action_space, seed: int = 0):
+    ``hold`` > 1 keeps each drawn action for that many decisions. Uniform noise drawn
+    afresh every step averages out, so a randomly driven car hardly moves; held actions
+    reach the speeds a planner drives at, so the model sees them before it plans with
+    them (issue 10's study). ``hold=1`` is the thesis.
+    """
+
+    def __init__(self, action_space, seed: int = 0, hold: int = 1):
         self.low = np.asarray(action_space.low, dtype=np.float64)
         self.high = np.asarray(action_space.high, dtype=np.float64)
+        self.hold = check_int("hold", hold)
         self.rng = np.random.default_rng(seed)
+        self._action, self._left = None, 0
 
     def reset(self, seed: int | None = None) -> None:
         if seed is not None:
             self.rng = np.random.default_rng(seed)
+        self._action, self._left = None, 0
 
     def act(self, obs) -> np.ndarray:
-        return self.rng.uniform(self.low, self.high)
+        if self._left == 0:
+            self._action, self._left = self.rng.uniform(self.low, self.high), self.hold
+        self._left -= 1
+        return self._action.copy()
 
 
 class ActionRepeat:

@@ -34,6 +34,7 @@ class RunConfig:
     # the loop (Algorithm 4; replay_buffer=False is Algorithm 3)
     iterations: int = 5               # thesis: not stated; 5 rounds of data aggregation
     random_episodes: int = 200        # iteration 1: random actions (thesis: 200 x 1000 steps)
+    random_hold: int = 1              # decisions each random action is held (1 = thesis)
     episodes_per_iteration: int = 200  # later iterations: MPC episodes added to the data
     eval_episodes: int = 50           # separate evaluation episodes after each fit (J_r, J_c)
     max_episode_steps: int | None = None  # None: the env's own limit (Goal1: 1000)
@@ -101,7 +102,7 @@ class RunConfig:
                 "eval_episodes": 0, "action_repeat": 1, "buffer_capacity": 1, "batch_size": 1,
                 "epochs": 1, "ensemble_size": 1, "horizon": 1, "samples": 1, "elites": 1,
                 "cem_iterations": 1, "seed": 0, "cost_lookahead": 0, "onpolicy_repeat": 1,
-                "shield_lookahead": 1}
+                "shield_lookahead": 1, "random_hold": 1}
         for name, low in ints.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:

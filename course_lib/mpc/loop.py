@@ -165,7 +165,7 @@ class _Session:
             return
         cfg = self.config
         if phase == "random":
-            agent = RandomAgent(self.env.action_space)
+            agent = RandomAgent(self.env.action_space, hold=cfg.random_hold)
         else:
             agent = make_agent(cfg, model, self.env.action_space)
         if shielded(cfg, phase):
