@@ -91,3 +91,9 @@ foresight() {  # model run, its iteration, data run, its iteration (once per pai
 }
 foresight car_near_g_s0 1 car_heads_s0 2
 foresight car_near_g_s0 2 car_heads_s0 2
+# 9. ... and random exploration with each action held for 4 decisions (the planner's speeds)
+for s in 0 1 2; do
+  run car_near_g_hold4_s$s 1 --env $CAR --preset best --obs-nearest hazards_lidar \
+    --cost-input next_state --cost-features hazards_nearest --random-hold 4 --seed $s
+done
+foresight car_near_g_hold4_s0 1 car_heads_s0 2
