@@ -63,6 +63,16 @@ def _commit() -> str:
         return "unknown"
 
 
+COMMAND_SCRIPTS = ("results_runs.sh", "results_extra.sh", "study_runs.sh", "study_levers.sh")
+
+
+def page_commands(repo_root) -> str:
+    """The scripts that made the page's runs (quoted at its end), from ``repo_root``."""
+    scripts = Path(repo_root) / "scripts"
+    return "\n".join((scripts / name).read_text() for name in COMMAND_SCRIPTS
+                     if (scripts / name).exists())
+
+
 def build_page(runs_dir, out_md, figures_dir, commands: str = "") -> Path:
     """Write the results page from the runs in ``runs_dir``; returns its path."""
     root, out_md, figs = Path(runs_dir), Path(out_md), Path(figures_dir)

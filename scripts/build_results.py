@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from course_lib.results_page import build_page, collect
+from course_lib.results_page import build_page, collect, page_commands
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -29,11 +29,7 @@ def main(argv=None) -> int:
         collect(args.collect, args.runs)
     if args.collect_study:
         collect(args.collect_study, Path(args.runs) / "study")
-    commands = "\n".join(
-        (ROOT / "scripts" / name).read_text()
-        for name in ("results_runs.sh", "results_extra.sh", "study_runs.sh")
-        if (ROOT / "scripts" / name).exists())
-    out = build_page(args.runs, args.out, args.figures, commands=commands)
+    out = build_page(args.runs, args.out, args.figures, commands=page_commands(ROOT))
     print(f"wrote {out}")
     return 0
 

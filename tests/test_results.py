@@ -11,7 +11,7 @@ from course_lib.mpc.config import make_config
 from course_lib.mpc.loop import train
 from course_lib.mpc.runfolder import atomic_write_json
 from course_lib.results import final_eval, lr_sweep, results_table, steps_to_reach
-from course_lib.results_page import build_page, collect
+from course_lib.results_page import build_page, collect, page_commands
 
 
 @pytest.fixture(scope="module")
@@ -111,3 +111,24 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     assert "| horizon=5 | 2 x 2 | 2.00 ± 1.00 | 10.0 ± 10.0 (5) | 1.0 ± 0.0 | -2.50 | -25.0 |" \
         in text
     assert "separate_reward=True" in settings(cfg.to_dict())
+
+
+def test_the_committed_page_rebuilds_from_the_committed_runs(tmp_path):
+    """docs/results.md is what scripts/build_results.py makes of docs/runs/ (both in git):
+    a run the page quotes but the repository lacks, or a page not rebuilt after a run
+    changed, fails here. Only the line naming the commit may differ."""
+    import shutil
+    from pathlib import Path
+
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    if not (docs / "runs").is_dir():
+        pytest.fail("docs/runs/ is missing: the page's runs must be committed with it")
+    shutil.copytree(docs / "runs", tmp_path / "docs" / "runs")
+    page = build_page(tmp_path / "docs" / "runs", tmp_path / "docs" / "results.md",
+                      tmp_path / "docs" / "figures",
+                      commands=page_commands(docs.parent)).read_text()
+
+    def lines(text):
+        return [x for x in text.splitlines() if "at commit `" not in x]
+
+    assert lines(page) == lines((docs / "results.md").read_text())
