@@ -23,6 +23,16 @@ SHIELDS = ("off", "random", "mpc", "both")
 SHIELD_SOURCES = ("model", "simulator")
 
 
+def feature_names(features) -> list[str] | None:
+    """The observation-part names in a ``cost_features`` value ("a,b" or ["a", "b"]), or
+    None when it gives indices (or nothing)."""
+    if isinstance(features, str):
+        return [n.strip() for n in features.split(",")]
+    if isinstance(features, (list, tuple)) and any(isinstance(f, str) for f in features):
+        return [str(n).strip() for n in features]
+    return None
+
+
 @dataclass
 class RunConfig:
     """One run of the learning loop. Defaults are the thesis's numbers (section 3.4)."""
@@ -157,11 +167,8 @@ class RunConfig:
         from course_lib.models import ModelConfig
 
         features = self.cost_features
-        named = isinstance(features, str) or (isinstance(features, (list, tuple)) and any(
-            isinstance(f, str) for f in features))
-        if named:
-            names = (features.split(",") if isinstance(features, str) else list(features))
-            names = [str(n).strip() for n in names]
+        names = feature_names(features)
+        if names is not None:
             if obs_layout is None:  # checked for form only; the run's env resolves them
                 features = [0] if self.cost_input == "state_features" else None
             else:

@@ -22,7 +22,7 @@ import numpy as np
 
 import course_lib
 from course_lib.mpc.agent import ActionRepeat, MPCAgent, RandomAgent, run_episode
-from course_lib.mpc.config import RunConfig
+from course_lib.mpc.config import RunConfig, feature_names
 from course_lib.mpc.runfolder import PHASES, RunFolder, atomic_write_json, run_lock
 
 NAN = float("nan")
@@ -45,10 +45,7 @@ def make_model(config: RunConfig, state_dim: int, action_dim: int, env=None):
     from course_lib.models import DynamicsModel
 
     layout = getattr(env, "obs_layout", None) if env is not None else None
-    feats = config.cost_features
-    named = isinstance(feats, str) or (isinstance(feats, (list, tuple))
-                                       and any(isinstance(f, str) for f in feats))
-    if named and layout is None:
+    if feature_names(config.cost_features) is not None and layout is None:
         raise ValueError(f"cost_features: got {config.cost_features!r}, but the env has no "
                          "obs_layout to look it up in; give state indices instead")
     return DynamicsModel(state_dim, action_dim, config.model_config(layout))
