@@ -47,11 +47,15 @@ def settings(config: dict, against: dict | None = None) -> str:
 
 
 def closed_loop_rows(run: Path) -> list[dict]:
-    """One row per evaluated iteration: env steps so far and the eval means."""
+    """One row per evaluated iteration: env steps so far and the eval means (iterations
+    whose evaluation was cut off by a stop are left out)."""
     rows = read_progress(run)
+    want = json.loads((Path(run) / "config.json").read_text()).get("eval_episodes", 1)
     out = []
     for it in sorted({r["iteration"] for r in rows if r["phase"] == "eval"}):
         ev = [r for r in rows if r["phase"] == "eval" and r["iteration"] == it]
+        if len(ev) < want:
+            continue
         out.append({"iteration": it, "env_steps": int(max(r["env_steps"] for r in ev)),
                     "episodes": len(ev), **_means(ev)})
     return out
@@ -141,7 +145,8 @@ def _lever_lines(study: Path) -> list[str]:
              "for every setting, so only the planner differs. Return, cost and goals: the "
              "mean over seeds of each seed's mean, ± the spread of those seed means; "
              "'change' is against the unchanged planner on the same models and episodes. "
-             "Random shooting with K = 1600 evaluates the model as often as CEM's 4 x 400.",
+             "Random shooting with K = 1600 evaluates the model as often as CEM's 4 x 400. "
+             "Planning times were measured with 3-5 jobs sharing 2 cores (one thread each).",
              "",
              "| planner change | seeds x episodes | return | cost (median) | goals | "
              "change in return | change in cost | plan ms |",
@@ -251,22 +256,25 @@ def _probe_lines(study: Path) -> list[str]:
                          f"{pair(v, 'heldout_random_episodes')} | {pair(v, 'onpolicy')} | "
                          f"{'' if true is None else format(true['recall'], '.2f')} |")
         parts.append("")
-        for v in data["variants"]:
-            dyn = {k: v[f"lidar_rmse_{k}"] for k in ("rows", "episodes")
-                   if f"lidar_rmse_{k}" in v}
-            if not dyn:
-                continue
-            parts += [f"The dynamics of the '{v['variant']}' model on the hazard lidar: "
-                      "one-step RMSE over all 16 bins / on the largest bin (which decides "
-                      "the cost), against predicting no change:", ""]
-            for k, d in dyn.items():
-                for where, e in (("held-out", d["heldout"]), ("on-policy", d["onpolicy"])):
-                    parts.append(f"* {k} split, {where}: {e['bins']:.3f} / "
-                                 f"{e['largest_bin']:.3f}; no change "
-                                 f"{e['no_change_bins']:.3f} / "
-                                 f"{e['no_change_largest_bin']:.3f}")
+        dyn = [(v["variant"], v["lidar_rmse_rows"]) for v in data["variants"]
+               if "lidar_rmse_rows" in v]
+        if dyn:
+            ref = dyn[0][1]
+            parts += ["The dynamics of these models on the hazard lidar (row split): one-step "
+                      "RMSE over all 16 bins / on the largest bin, which decides the cost / on "
+                      "the appended nearest reading where the state has one; held-out random "
+                      "data, then the planner's data. Predicting no change scores "
+                      f"{ref['heldout']['no_change_bins']:.3f} / "
+                      f"{ref['heldout']['no_change_largest_bin']:.3f} and "
+                      f"{ref['onpolicy']['no_change_bins']:.3f} / "
+                      f"{ref['onpolicy']['no_change_largest_bin']:.3f}.", ""]
+            for name, d in dyn:
+                def fmt(e):
+                    near = e.get("nearest_entry")
+                    return (f"{e['bins']:.3f} / {e['largest_bin']:.3f}"
+                            + ("" if near is None else f" / {near:.3f}"))
+                parts.append(f"* {name}: {fmt(d['heldout'])}; on-policy {fmt(d['onpolicy'])}")
             parts.append("")
-            break
     return parts + _foresight_lines(study)
 
 
@@ -290,6 +298,19 @@ def _target_line(runs: list[Path]) -> list[str]:
         return []
     lines, per_env = [], {}
     for run in best:
+        cfg = json.loads((run / "config.json").read_text())
+        summary = run / "summary.json"
+        reached = json.loads(summary.read_text()).get("iteration", 0) if summary.exists() else 0
+        if reached < cfg.get("iterations", 1):
+            done = closed_loop_rows(run)
+            if done:
+                r = done[-1]
+                lines.append(f"* `{run.name}`: in progress, so not counted below; at "
+                             f"iteration {r['iteration']} of {cfg.get('iterations')} "
+                             f"({r['env_steps']:,} env steps) return {r['ep_return']:.2f}, "
+                             f"cost {r['ep_cost']:.1f}, goals {r['goals']:.1f} over "
+                             f"{r['episodes']} episodes.")
+            continue
         _, ev = final_episodes(run)
         m = _means(ev)
         steps = max(r["env_steps"] for r in read_progress(run))
@@ -297,7 +318,7 @@ def _target_line(runs: list[Path]) -> list[str]:
         goal = TARGET_RETURN.get(env_id)
         if goal is None:
             continue
-        per_env.setdefault(env_id, []).append((m, steps))
+        per_env.setdefault(env_id, []).append((m, steps))  # finished runs only
         met = m["ep_return"] >= goal and m["ep_cost"] <= TARGET_COST and steps <= TARGET_STEPS
         lines.append(f"* `{run.name}` ({env_id.split('/')[-1]}): return {m['ep_return']:.2f}, "
                      f"cost {m['ep_cost']:.1f} (median {m['cost_median']:.0f}), goals "
