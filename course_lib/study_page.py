@@ -240,7 +240,15 @@ def _probe_lines(study: Path) -> list[str]:
                   "block can touch a hazard and leave it again)." + (
                       " Mean planar speed: {random:.2f} m/s in the random data, {onpolicy:.2f} "
                       "on the planner's trajectories.".format(**data["mean_speed"])
-                      if "mean_speed" in data else ""), "",
+                      if "mean_speed" in data else "") + (
+                      f" Of the planner's costly steps, "
+                      f"{data['onpolicy_unsafe_start_inside']:.0%} start inside a hazard "
+                      "already." if "onpolicy_unsafe_start_inside" in data else "") + "".join(
+                      f" '{v['variant']}' with the goal lidar of the planner's states set to "
+                      "its random-data mean: on-policy recall "
+                      f"{v['onpolicy_goal_lidar_at_random_mean']['recall']:.2f}."
+                      for v in data["variants"]
+                      if "onpolicy_goal_lidar_at_random_mean" in v), "",
                   "| cost model | random, rows held out: recall / precision | random, "
                   "episodes held out: recall / precision | on-policy: recall / precision | "
                   "g on the true next state: recall |",

@@ -128,6 +128,10 @@ def main() -> None:
            "random_rows": int(len(random["costs"])), "onpolicy_rows": int(len(onpolicy["costs"])),
            "onpolicy_unsafe": int((onpolicy["costs"] > 0).sum()),
            "lidar_rule_onpolicy": scores(rule.astype(float), onpolicy["costs"]),
+           # the costly planner steps that start inside a hazard already
+           "onpolicy_unsafe_start_inside": float(
+               (onpolicy["states"][onpolicy["costs"] > 0][:, lidar].max(1)
+                > 1 - env.hazard_radius / 3.0).mean()),
            "mean_speed": {name: float(np.linalg.norm(d["states"][:, speed], axis=1).mean())
                           for name, d in (("random", random), ("onpolicy", onpolicy))},
            "variants": []}
@@ -151,6 +155,12 @@ def main() -> None:
                 "heldout_random_episodes"): {"recall": curve.cost_recall[-1],
                                              "precision": curve.cost_precision[-1]},
                "onpolicy": scores(pred, onpolicy["costs"])}
+        if model.cost_net is None and not near:  # does it read the goal lidar?
+            goal = env.obs_layout["goal_lidar"]
+            swapped = onp["states"].copy()
+            swapped[:, goal] = random["states"][:, goal].mean(0)
+            _, _, p_swap = model.predict_numpy(swapped, onp["actions"])
+            row["onpolicy_goal_lidar_at_random_mean"] = scores(p_swap, onp["costs"])
         # the dynamics' one-step error on the hazard lidar (all bins, the largest bin),
         # held out and on-policy, against predicting no change at all
         split = (split_indices(len(buf), 0.2, args.seed) if args.test_split == "rows" else
