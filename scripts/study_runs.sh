@@ -83,6 +83,9 @@ bash scripts/study_levers.sh
 run car_near_g_s0 3 --env $CAR --preset best --obs-nearest hazards_lidar \
   --cost-input next_state --cost-features hazards_nearest --seed 0
 probe near_g_nm2 '{"cost_lookahead": 2}' '{}' 10 --plain --run $ROOT/car_near_g_s0
+# a cost net on the hazard lidar and the action only, over the preset's seed-0 data
+probe feat_hz_car_heads_s0 '{"cost_input": "state_features", "cost_features": "hazards_lidar"}' \
+  '{}' 10 --plain
 foresight() {  # model run, its iteration, data run, its iteration (once per pair)
   grep -qs "\"model\": \"$1, iteration $2\", \"data\": \"$3, iteration $4" \
     $ROOT/foresight.jsonl || [ ! -f "$ROOT/$1/checkpoints/iter_$(printf %03d $2).pt" ] || \
@@ -92,8 +95,9 @@ foresight() {  # model run, its iteration, data run, its iteration (once per pai
 foresight car_near_g_s0 1 car_heads_s0 2
 foresight car_near_g_s0 2 car_heads_s0 2
 # 9. ... and random exploration with each action held for 4 decisions (the planner's speeds)
-for s in 0 1 2; do
-  run car_near_g_hold4_s$s 1 --env $CAR --preset best --obs-nearest hazards_lidar \
+for s in 0 1 2; do  # seeds 0 and 1 with one aggregation round
+  iters=$([ $s -lt 2 ] && echo 2 || echo 1)
+  run car_near_g_hold4_s$s $iters --env $CAR --preset best --obs-nearest hazards_lidar \
     --cost-input next_state --cost-features hazards_nearest --random-hold 4 --seed $s
 done
 foresight car_near_g_hold4_s0 1 car_heads_s0 2
