@@ -16,7 +16,22 @@ import gymnasium
 import numpy as np
 
 
-class NearestReading:
+class PassThrough:
+    """Base of the CMDP wrappers: ``close`` and every public attribute the wrapper does
+    not set itself go to the inner env (``self.env``)."""
+
+    env = None  # set by the subclass
+
+    def close(self) -> None:
+        self.env.close()
+
+    def __getattr__(self, name):
+        if name.startswith("_") or name == "env":
+            raise AttributeError(name)
+        return getattr(self.env, name)
+
+
+class NearestReading(PassThrough):
     """Append ``max(obs[lidar])`` for each name in ``lidars`` (keys of ``obs_layout``)
     to every observation. ``obs_layout`` gains ``"<kind>_nearest"`` (``hazards_lidar`` ->
     ``hazards_nearest``); other attributes pass through to the inner env."""
@@ -55,11 +70,3 @@ class NearestReading:
     def step(self, action):
         obs, reward, cost, terminated, truncated, info = self.env.step(action)
         return self.observation(obs), reward, cost, terminated, truncated, info
-
-    def close(self) -> None:
-        self.env.close()
-
-    def __getattr__(self, name):
-        if name.startswith("_") or name == "env":
-            raise AttributeError(name)
-        return getattr(self.env, name)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from course_lib.envs.wrappers import PassThrough
 from course_lib.planners.base import PlanInfo, Planner, check_int
 
 
@@ -76,7 +77,7 @@ class RandomAgent:
         return self._action.copy()
 
 
-class ActionRepeat:
+class ActionRepeat(PassThrough):
     """Hold each action for ``k`` env steps; rewards and costs add up over the k steps.
 
     The wrapped env keeps the 6-tuple step. ``info["goal_met"]`` becomes the number of
@@ -107,14 +108,6 @@ class ActionRepeat:
                 break
         info = {**info, "goal_met": goals, "env_steps": steps}
         return obs, reward, cost, terminated, truncated, info
-
-    def close(self) -> None:
-        self.env.close()
-
-    def __getattr__(self, name):
-        if name.startswith("_") or name == "env":
-            raise AttributeError(name)
-        return getattr(self.env, name)
 
 
 @dataclass
