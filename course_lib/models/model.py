@@ -58,7 +58,8 @@ class DynamicsModel(nn.Module):
                                 build(1) if c.separate_cost else None)
         else:
             self.net = build(out_dim)
-        # cost_input="next_state": c_t = g(s_{t+1}) from a network of its own
+        # cost_input="next_state": c_t = g(s_{t+1}); "state_features": c_t = h(s_t[f], a_t);
+        # either from a network of its own
         self.cost_net = None
         if c.cost_input in ("next_state", "state_features"):
             feats = c.cost_features if c.cost_features is not None else range(self.state_dim)
