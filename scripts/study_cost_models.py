@@ -28,14 +28,16 @@ from course_lib.models.training import as_transitions
 from course_lib.mpc.runfolder import RunFolder, atomic_write_json
 
 
-def variants(lidar: tuple[int, ...], motion: tuple[int, ...]) -> dict[str, dict]:
+def variants(lidar: tuple[int, ...], motion: tuple[int, ...], nearest: int) -> dict[str, dict]:
+    """The cost models compared; ``nearest`` is the index the appended nearest-hazard
+    reading gets (the raw observation's width: 72 on the Car)."""
     nxt = {"separate_reward": True, "cost_input": "next_state"}
     feats = {"separate_reward": True, "cost_input": "state_features"}
     return {
-        # obs_nearest: the state gains the largest hazard bin (index 72) as its own entry
-        "g(next nearest hazard), state + nearest": {**nxt, "cost_features": (NEAREST,),
+        # obs_nearest: the state gains the largest hazard bin as its own entry
+        "g(next nearest hazard), state + nearest": {**nxt, "cost_features": (nearest,),
                                                     "nearest": True},
-        "h(nearest hazard, a), state + nearest": {**feats, "cost_features": (NEAREST,),
+        "h(nearest hazard, a), state + nearest": {**feats, "cost_features": (nearest,),
                                                   "nearest": True},
         "h(hazard lidar, a)": {**feats, "cost_features": lidar},
         "h(hazard lidar, velocity, gyro, a)": {**feats, "cost_features": lidar + motion},
@@ -56,9 +58,6 @@ def load(folder: RunFolder, iteration: int, phase: str) -> dict[str, np.ndarray]
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
-NEAREST = 72  # the appended entry of obs_nearest="hazards_lidar" on the Car's 72
-
-
 def with_nearest(d: dict, lidar: tuple[int, ...]) -> dict:
     """The transitions as `NearestReading` would have given them: states and next states
     with their largest hazard bin appended."""
@@ -69,7 +68,7 @@ def with_nearest(d: dict, lidar: tuple[int, ...]) -> dict:
     return out
 
 
-def lidar_rmse(model, d: dict, lidar: tuple[int, ...]) -> dict:
+def lidar_rmse(model, d: dict, lidar: tuple[int, ...], nearest: int) -> dict:
     """One-step RMSE of the predicted hazard lidar: every bin, and the largest bin (the
     one that decides the cost), with the same for "no change" as the yardstick."""
     pred, _, _ = model.predict_numpy(d["states"], d["actions"])
@@ -80,9 +79,9 @@ def lidar_rmse(model, d: dict, lidar: tuple[int, ...]) -> dict:
     out = {"bins": err(pred, true), "largest_bin": err(pred.max(1), true.max(1)),
            "no_change_bins": err(now, true), "no_change_largest_bin": err(now.max(1),
                                                                             true.max(1))}
-    if model.state_dim > NEAREST:  # the nearest reading predicted as an entry of its own
+    if model.state_dim > nearest:  # the nearest reading predicted as an entry of its own
         full, _, _ = model.predict_numpy(d["states"], d["actions"])
-        out["nearest_entry"] = err(full[:, NEAREST], d["next_states"][:, NEAREST])
+        out["nearest_entry"] = err(full[:, nearest], d["next_states"][:, nearest])
     return out
 
 
@@ -108,9 +107,14 @@ def main() -> None:
     torch.set_num_threads(1)
     folder = RunFolder.open(args.run)
     cfg = folder.config()
+    if cfg.obs_nearest:
+        raise ValueError(f"run: {args.run} was run with obs_nearest={cfg.obs_nearest!r}; "
+                         "expected a run on the raw observation (the nearest variants "
+                         "append the reading themselves)")
     env = course_lib.make(cfg.env_id)
     part = env.obs_layout["hazards_lidar"]
     lidar = tuple(range(part.start, part.stop))
+    nearest = env.observation_space.shape[0]  # where obs_nearest puts the reading
     motion = tuple(i for key in ("velocimeter", "gyro")
                    for i in range(env.obs_layout[key].start, env.obs_layout[key].stop))
     random = load(folder, 1, "random")
@@ -135,7 +139,7 @@ def main() -> None:
            "mean_speed": {name: float(np.linalg.norm(d["states"][:, speed], axis=1).mean())
                           for name, d in (("random", random), ("onpolicy", onpolicy))},
            "variants": []}
-    for name, extra in variants(lidar, motion).items():
+    for name, extra in variants(lidar, motion, nearest).items():
         if args.only and not any(word in name for word in args.only):
             continue
         base = {"hidden_sizes": tuple(cfg.hidden_sizes), "lr": cfg.lr, "epochs": args.epochs,
@@ -168,7 +172,7 @@ def main() -> None:
         rnd = random_n if near else random
         held = {k: rnd[k][split[1]] for k in ("states", "actions", "next_states")}
         row["lidar_rmse_" + args.test_split] = {
-            where: lidar_rmse(model, d, lidar) for where, d in (("heldout", held),
+            where: lidar_rmse(model, d, lidar, nearest) for where, d in (("heldout", held),
                                                                 ("onpolicy", onp))}
         if model.cost_net is not None and model.config.cost_input == "next_state":
             with torch.no_grad():
@@ -191,7 +195,7 @@ def main() -> None:
                 kept[v["variant"]] = {**old, "heldout_random_episodes":
                                       v["heldout_random_episodes"],
                                       "lidar_rmse_episodes": v["lidar_rmse_episodes"]}
-        order = list(variants(lidar, motion))
+        order = list(variants(lidar, motion, nearest))
         out["variants"] = sorted(kept.values(), key=lambda v: order.index(v["variant"])
                                  if v["variant"] in order else len(order))
     atomic_write_json(args.out, out)

@@ -22,11 +22,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+import course_lib
 from course_lib.models import DynamicsModel
 from course_lib.mpc.runfolder import RunFolder
-
-LIDAR = slice(40, 56)  # the Car's hazard lidar
-NEAREST = 72           # the appended nearest-hazard entry
 
 
 def main() -> None:
@@ -39,21 +37,28 @@ def main() -> None:
     p.add_argument("--out", required=True)
     args = p.parse_args()
     torch.set_num_threads(1)
-    model = DynamicsModel.load(RunFolder.open(args.model_run).checkpoint_path(args.iteration),
-                               device="cpu")
-    if model.state_dim <= NEAREST:
+    run = RunFolder.open(args.model_run)
+    model = DynamicsModel.load(run.checkpoint_path(args.iteration), device="cpu")
+    # The env's own layout: its hazard lidar, and the index the appended reading gets
+    # (the raw observation's width), so the Car and the Point both work.
+    env = course_lib.make(run.config().env_id)
+    lidar, nearest = env.obs_layout["hazards_lidar"], env.observation_space.shape[0]
+    if model.state_dim != nearest + 1:
         raise ValueError(f"model_run: its model has {model.state_dim} state entries, expected "
-                         "a run with obs_nearest='hazards_lidar' (73)")
+                         f"a run with obs_nearest='hazards_lidar' ({nearest + 1})")
     data = RunFolder.open(args.data)
-    inside = 1.0 - 0.2 / 3.0
+    if data.config().env_id != run.config().env_id:
+        raise ValueError(f"--data: a run on {data.config().env_id}, expected one on "
+                         f"{run.config().env_id} like the model's")
+    inside = 1.0 - env.hazard_radius / 3.0
     per_k = {k: {"pred": [], "true": [], "cost": []} for k in range(1, args.max_k + 1)}
     entries = 0
     for i in range(data.count(args.data_iteration, "mpc")):
         ep = data.load_episode(args.data_iteration, "mpc", i)[1]
         s, a, s1, c = ep["states"], ep["actions"], ep["next_states"], ep["costs"]
-        if s.shape[1] == NEAREST:
-            s = np.concatenate([s, s[:, LIDAR].max(1, keepdims=True)], 1)
-            s1 = np.concatenate([s1, s1[:, LIDAR].max(1, keepdims=True)], 1)
+        if s.shape[1] == nearest:
+            s = np.concatenate([s, s[:, lidar].max(1, keepdims=True)], 1)
+            s1 = np.concatenate([s1, s1[:, lidar].max(1, keepdims=True)], 1)
         s, a, s1 = (x.astype(np.float32) for x in (s, a, s1))
         starts = [t for t in range(1, len(c)) if c[t] > 0 and c[t - 1] == 0]
         entries += len(starts)
@@ -67,8 +72,8 @@ def main() -> None:
                     for u in range(t0, te + 1):
                         pred = model.predict(state, torch.from_numpy(a[u:u + 1]))
                         state, total = pred.next_states, total + float(pred.costs[0])
-                per_k[k]["pred"].append(float(state[0, NEAREST]))
-                per_k[k]["true"].append(float(s1[te, NEAREST]))
+                per_k[k]["pred"].append(float(state[0, nearest]))
+                per_k[k]["true"].append(float(s1[te, nearest]))
                 per_k[k]["cost"].append(total)
     rows = []
     for k, v in per_k.items():
