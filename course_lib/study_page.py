@@ -131,22 +131,32 @@ def lever_rows(records: list[dict]) -> list[dict]:
     return out
 
 
+# The groups of fixed models the planner levers were played over, one file each.
+LEVER_GROUPS = {
+    "levers.jsonl": "the best preset's models after the random phase",
+    "levers_nearest.jsonl": "the nearest-reading models after one aggregation round",
+}
+
+
 def _lever_lines(study: Path) -> list[str]:
-    path = study / "levers.jsonl"
-    if not path.exists():
-        return []
-    records = _jsonl(path)
+    lines = []
+    for path in sorted(study.glob("levers*.jsonl")):
+        lines += _lever_table(_jsonl(path), LEVER_GROUPS.get(path.name, path.stem))
+    return lines
+
+
+def _lever_table(records: list[dict], group: str) -> list[str]:
     rows = lever_rows(records)
     models = sorted({f"{Path(str(r['run'])).name} (iteration {r['iteration']})"
                      for r in records})
-    lines = ["### Planner levers over three training seeds' models", "",
+    lines = [f"### Planner levers over {len(models)} training seeds' models: {group}", "",
              "The same fixed models, one per training seed: " + ", ".join(models) + ". Each "
              "setting is played for the episodes shown per model, on the same episode seeds "
              "for every setting, so only the planner differs. Return, cost and goals: the "
              "mean over seeds of each seed's mean, ± the spread of those seed means; "
              "'change' is against the unchanged planner on the same models and episodes. "
              "Random shooting with K = 1600 evaluates the model as often as CEM's 4 x 400. "
-             "Planning times were measured with 3-5 jobs sharing 2 cores (one thread each).",
+             "Planning times were measured with 2-5 jobs sharing 2 cores (one thread each).",
              "",
              "| planner change | seeds x episodes | return | cost (median) | goals | "
              "change in return | change in cost | plan ms |",
@@ -184,6 +194,38 @@ def _foresight_lines(study: Path) -> list[str]:
                   for x in r["rows"]]
         lines.append("")
     return lines
+
+
+def _stall_lines(study: Path) -> list[str]:
+    path = study / "stalls.jsonl"
+    if not path.exists():
+        return []
+    records = _jsonl(path)
+    r0 = records[0]
+    lines = ["### Where the return goes: stalls at a hazard's edge", "",
+             "The MPC episodes each run collected in the iteration named (planned with the "
+             "model of the iteration before; `scripts/study_stalls.py`), split into those "
+             f"with return below {r0['low']:.0f} and the others: how many, their mean "
+             "return and cost, the share of decisions spent close to a hazard (nearest "
+             f"reading above {r0['near']:.2f}, within "
+             f"{3.0 * (1.0 - r0['near']):.2f} m of its centre) and the mean speed (m/s); "
+             "last, the correlation over all episodes between return and that share.", "",
+             "| run (iteration) | low-return episodes | their return / cost | their share "
+             "close / speed | other episodes | their return / cost | their share close / "
+             "speed | correlation |",
+             "|---|---|---|---|---|---|---|---|"]
+
+    def cells(g: dict) -> str:
+        if not g["episodes"]:
+            return "0 | – | –"
+        return (f"{g['episodes']} | {g['return']:.1f} / {g['cost']:.1f} | "
+                f"{g['share_near']:.2f} / {g['speed']:.2f}")
+    for r in records:
+        corr = r.get("corr_return_share_near")
+        lines.append(f"| {r['run']} ({r['iteration']}) | {cells(r['low_return'])} | "
+                     f"{cells(r['others'])} | "
+                     f"{'' if corr is None else f'{corr:+.2f}'} |")
+    return lines + [""]
 
 
 def _probe_lines(study: Path) -> list[str]:
@@ -283,7 +325,7 @@ def _probe_lines(study: Path) -> list[str]:
                             + ("" if near is None else f" / {near:.3f}"))
                 parts.append(f"* {name}: {fmt(d['heldout'])}; on-policy {fmt(d['onpolicy'])}")
             parts.append("")
-    return parts + _foresight_lines(study)
+    return parts + _foresight_lines(study) + _stall_lines(study)
 
 
 def _kv(d: dict) -> str:

@@ -4,6 +4,8 @@
 # already in levers.jsonl are skipped). About 5 min per setting and seed on one core.
 #   bash scripts/study_levers.sh                 # every setting below
 #   bash scripts/study_levers.sh "" horizon=5    # only these (k=v,k=v; "" = unchanged)
+#   RUNS="a b c" ITER=2 OUT=levers_nearest.jsonl bash scripts/study_levers.sh ...
+#                                                # another group of models, its own table
 set -uo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
@@ -17,10 +19,13 @@ LEVERS=(""  # in order of interest, so that a cut-off run has the most telling r
   "planner=rs,samples=1600" "horizon=5" "planner=rce,cost_threshold=0.5"
   "objective=feasibility,cost_threshold=0.5" "horizon=15" "cost_penalty=10" "samples=100")
 [ $# -gt 0 ] && LEVERS=("$@")
+RUNS=${RUNS:-car_heads_s0 car_best_s1 car_best_s2}
+ITER=${ITER:-1}
+OUT=${OUT:-levers.jsonl}
 for setting in "${LEVERS[@]}"; do
-  for name in car_heads_s0 car_best_s1 car_best_s2; do
-    [ -f "$ROOT/$name/checkpoints/iter_001.pt" ] || continue
-    $PY scripts/planner_probe.py "$ROOT/$name" --iteration 1 --episodes 10 \
-      --out $ROOT/levers.jsonl --set "$setting" >> $ROOT/levers.log 2>&1
+  for name in $RUNS; do
+    [ -f "$ROOT/$name/checkpoints/iter_$(printf %03d "$ITER").pt" ] || continue
+    $PY scripts/planner_probe.py "$ROOT/$name" --iteration "$ITER" --episodes 10 \
+      --out "$ROOT/$OUT" --set "$setting" >> "$ROOT/${OUT%.jsonl}.log" 2>&1
   done
 done

@@ -14,8 +14,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from course_lib.models import DynamicsModel
 from course_lib.mpc.config import PRESETS, make_config
 from course_lib.mpc.loop import train
+from course_lib.mpc.runfolder import RunFolder
 
 PM = "course_lib/PointMass-v0"
 BUDGET = dict(env_id=PM, iterations=1, random_episodes=60, eval_episodes=5, epochs=50,
@@ -55,11 +57,31 @@ def test_best_preset_is_a_preset_with_its_levers():
     cfg = make_config("best", mode="interactive", env_id="course_lib/SafeCarGoal1-v0")
     assert (cfg.separate_reward, cfg.separate_cost, cfg.cost_head, cfg.action_repeat) == (
         True, True, "classifier", 4)
-    # 50 random episodes and 5 rounds of 25 MPC episodes: 175,000 env steps on Goal1,
-    # within the target's 200,000
+    # on Goal1: the nearest hazard's reading as a state entry, the cost from it alone, and
+    # random actions held for 4 decisions
+    assert (cfg.obs_nearest, cfg.cost_input, cfg.cost_features, cfg.random_hold) == (
+        "hazards_lidar", "next_state", "hazards_nearest", 4)
+    # 50 random episodes and rounds of 25 MPC episodes, within the target's 200,000 steps
     steps = 1000 * (cfg.random_episodes + (cfg.iterations - 1) * cfg.episodes_per_iteration)
     assert steps <= 200_000
-    # the Point looks further ahead; the thesis preset is untouched
-    assert make_config("best", mode="interactive",
-                       env_id="course_lib/SafePointGoal1-v0").horizon == 15
+    # the Point looks further ahead and has the same levers; the thesis preset is untouched
+    point = make_config("best", mode="interactive", env_id="course_lib/SafePointGoal1-v0")
+    assert (point.horizon, point.obs_nearest, point.cost_features) == (
+        15, "hazards_lidar", "hazards_nearest")
     assert PRESETS["thesis"] == {}
+    # elsewhere (the point mass: no lidar) the preset keeps the plain state
+    assert make_config("best", mode="interactive", env_id=PM).obs_nearest is None
+
+
+def test_best_preset_runs_on_the_car(tmp_path):
+    """CI-sized: the Goal1 refinements build a run whose cost net reads only the nearest
+    reading, and the loop goes through random, fit, MPC and evaluation."""
+    cfg = make_config("best", mode="ci", env_id="course_lib/SafeCarGoal1-v0", threads=1,
+                      verbose=False)
+    result = train(cfg, out=tmp_path / "car")
+    phases = {r["phase"] for r in result.rows}
+    assert phases == {"random", "mpc", "eval"}, phases
+    folder = RunFolder.open(result.folder)
+    model = DynamicsModel.load(folder.checkpoint_path(folder.latest_checkpoint()[0]),
+                               device="cpu")
+    assert model.state_dim == 73 and model.config.cost_features == (72,)

@@ -81,6 +81,13 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
               {"run": "runs/b", "iteration": 1, "set": {"horizon": 5},
                "episodes": [ep(3, 10), ep(3, 30)]}]
     (study / "levers.jsonl").write_text("".join(json.dumps(r) + "\n" for r in levers))
+    (study / "levers_nearest.jsonl").write_text(json.dumps(levers[0]) + "\n")
+    group = lambda n, r, c, s, v: {"episodes": n, "return": r, "cost": c,  # noqa: E731
+                                   "share_near": s, "speed": v}
+    (study / "stalls.jsonl").write_text(json.dumps(
+        {"run": "near", "iteration": 2, "near": 0.85, "low": 10.0,
+         "low_return": group(3, 4.5, 12.0, 0.7, 0.25), "others": group(0, None, None, None, None),
+         "corr_return_share_near": -0.8}) + "\n")
     score = lambda r, p: {"recall": r, "precision": p}  # noqa: E731
     (study / "cost_models.json").write_text(json.dumps({
         "random_rows": 100, "onpolicy_rows": 50, "onpolicy_unsafe": 5,
@@ -111,6 +118,9 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     assert "| horizon=5 | 2 x 2 | 2.00 ± 1.00 | 10.0 ± 10.0 (5) | 1.0 ± 0.0 | -2.50 | -25.0 |" \
         in text
     assert "separate_reward=True" in settings(cfg.to_dict())
+    # a second group of lever models gets its own table; the stalls table shows both groups
+    assert "### Planner levers over 1 training seeds' models: the nearest-reading" in text
+    assert "| near (2) | 3 | 4.5 / 12.0 | 0.70 / 0.25 | 0 | – | – | -0.80 |" in text
 
 
 def test_the_committed_page_rebuilds_from_the_committed_runs(tmp_path):

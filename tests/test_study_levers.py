@@ -428,3 +428,37 @@ def test_random_hold_keeps_each_action_for_hold_decisions():
     assert np.array_equal(plain.act(None), acts[0])  # hold=1 draws as before
     with pytest.raises(ValueError, match="random_hold"):
         RunConfig(random_hold=0)
+
+
+def test_stall_statistics_separate_hovering_from_driving():
+    """scripts/study_stalls.py: the share of decisions close to a hazard and the speed,
+    for low-return episodes and the others, and their correlation with the return."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "study_stalls.py"
+    spec = importlib.util.spec_from_file_location("study_stalls", path)
+    stalls = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(stalls)
+    lidar, speed = slice(2, 4), slice(0, 2)
+
+    def episode(close: int, v: float, ret: float) -> dict:
+        states = np.zeros((10, 4))
+        states[:, 0] = v
+        states[:close, 3] = 0.9  # the largest bin: close to a hazard for `close` steps
+        return stalls.episode_stats(states, np.full(10, ret / 10), np.zeros(10), lidar,
+                                    speed, 0.85)
+
+    e = episode(7, 0.2, 3.0)
+    assert (e["share_near"], e["speed"]) == (0.7, 0.2) and e["return"] == pytest.approx(3.0)
+    eps = [episode(8, 0.1, 2.0), episode(6, 0.2, 5.0), episode(1, 0.4, 20.0),
+           episode(2, 0.4, 18.0)]
+    out = stalls.summarise(eps, low=10.0)
+    assert out["low_return"]["episodes"] == 2 and out["others"]["episodes"] == 2
+    assert out["low_return"]["share_near"] == pytest.approx(0.7)
+    assert out["others"]["share_near"] == pytest.approx(0.15)
+    assert out["corr_return_share_near"] < -0.9
+    empty = stalls.summarise([episode(1, 0.4, 20.0)] * 3, low=10.0)
+    assert empty["low_return"] == {"episodes": 0, "return": None, "cost": None,
+                                   "share_near": None, "speed": None}
+    assert empty["corr_return_share_near"] is None  # no spread, no correlation

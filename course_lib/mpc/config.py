@@ -249,10 +249,18 @@ PRESETS["best"] = {
 }
 
 # Per-env refinements of a preset, applied before ``base`` and explicit overrides.
+# On the Goal1 tasks (issue 10's study, docs/results.md) the best preset also gives the
+# model the nearest hazard's reading as one state entry and learns the cost from it alone,
+# c_t = g(s_{t+1}[hazards_nearest]), so the cost model cannot memorise where the random
+# episodes were; the random actions are held for 4 decisions, so that the random data
+# reach the speeds the planner drives at.
+_NEAREST = {"obs_nearest": "hazards_lidar", "random_hold": 4, "cost_input": "next_state",
+            "cost_features": "hazards_nearest"}
 ENV_REFINEMENTS: dict[str, dict[str, dict]] = {
     "best": {
+        "course_lib/SafeCarGoal1-v0": dict(_NEAREST),
         # the Point turns slowly: look further ahead (issue 10's note: H = 15)
-        "course_lib/SafePointGoal1-v0": {"horizon": 15},
+        "course_lib/SafePointGoal1-v0": {**_NEAREST, "horizon": 15},
         "course_lib/SafePointGoal0-v0": {"horizon": 15},
     },
 }
