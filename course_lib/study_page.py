@@ -32,7 +32,7 @@ TARGET_RETURN = {"course_lib/SafeCarGoal1-v0": 20.0, "course_lib/SafePointGoal1-
 TARGET_COST, TARGET_STEPS = 5.0, 200_000
 SHOWN = ("action_repeat", "obs_nearest", "random_hold", "planner", "horizon", "samples",
          "cem_iterations", "elites", "cost_head", "cost_pos_weight", "separate_reward", "separate_cost", "cost_input",
-         "cost_features", "cost_rotations", "cost_lookahead", "onpolicy_repeat",
+         "cost_features", "cost_rotations", "cost_margin", "cost_lookahead", "onpolicy_repeat",
          "cost_penalty", "objective", "cost_threshold", "shield", "ensemble_size",
          "disagreement_penalty", "test_split", "epochs", "random_episodes",
          "episodes_per_iteration")

@@ -462,3 +462,49 @@ def test_stall_statistics_separate_hovering_from_driving():
     assert empty["low_return"] == {"episodes": 0, "return": None, "cost": None,
                                    "share_near": None, "speed": None}
     assert empty["corr_return_share_near"] is None  # no spread, no correlation
+
+
+def test_cost_margin_inflates_the_hazards_the_planner_sees():
+    """cost_margin: a planning copy of a next-state cost model judges every predicted
+    reading as if it were ``margin`` higher; the model itself, and fitting, are untouched."""
+    from course_lib.models import DynamicsModel, ModelConfig, ReplayBuffer
+
+    rng = np.random.default_rng(0)
+    n = 4000
+    s = rng.uniform(0, 1, (n, 3)).astype(np.float32)
+    a = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+    s1 = s.copy()  # the state does not move; the cost is "entry 2 above 0.8"
+    c = (s1[:, 2] > 0.8).astype(np.float32)
+    buf = ReplayBuffer(3, 1, capacity=n)
+    buf.add_episode(s, a, s1, np.zeros(n, np.float32), c, np.zeros(n, bool), iteration=1)
+    model = DynamicsModel(3, 1, ModelConfig(hidden_sizes=(32, 32), epochs=30, lr=3e-3,
+                                            cost_input="next_state", cost_features=(2,),
+                                            cost_head="classifier", separate_reward=True,
+                                            seed=0, device="cpu"))
+    model.fit(buf, progress=False)
+    probe = np.array([[0.5, 0.5, 0.75]], np.float32)  # just outside the costly region
+    _, _, plain = model.predict_numpy(probe, [[0.0]])
+    wide = model.with_cost_margin(0.1)
+    _, _, inflated = wide.predict_numpy(probe, [[0.0]])
+    assert plain[0] < 0.5 < inflated[0], (plain, inflated)
+    assert model.cost_margin == 0.0 and wide.net is model.net  # a copy sharing the weights
+    again, _, _ = wide.predict_numpy(probe, [[0.0]])
+    assert np.allclose(again, model.predict_numpy(probe, [[0.0]])[0])  # states unchanged
+    from gymnasium.spaces import Box
+
+    from course_lib.mpc.loop import make_agent
+
+    cfg = RunConfig(cost_input="next_state", cost_features=[2], separate_reward=True,
+                    cost_head="classifier", planner="cem", samples=20, elites=5)
+    box = Box(-1.0, 1.0, (1,))
+    assert make_agent(cfg.replace(cost_margin=0.1), model, box).planner.model.cost_margin == 0.1
+    assert make_agent(cfg, model, box).planner.model is model  # no margin, no copy
+    with pytest.raises(ValueError, match="cost_margin: got -0.1, expected a number >= 0"):
+        model.with_cost_margin(-0.1)
+    plain_model = DynamicsModel(3, 1, ModelConfig(hidden_sizes=(8,), device="cpu"))
+    with pytest.raises(ValueError, match="needs a next-state cost net"):
+        plain_model.with_cost_margin(0.1)
+    with pytest.raises(ValueError, match="cost_margin: got 0.1, but it needs"):
+        RunConfig(cost_margin=0.1)
+    with pytest.raises(ValueError, match="cost_margin: got 'x', expected a number"):
+        RunConfig(cost_margin="x")

@@ -8,6 +8,8 @@ pass raw states and actions and get raw next states, rewards and costs back. It 
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import torch
 from torch import nn
@@ -178,12 +180,35 @@ class DynamicsModel(nn.Module):
         next_states = states + out[..., :s]  # eq. 5: s_{t+1} = s_t + f_theta(s_t, a_t)
         costs = out[..., s + 1]
         if self.cost_net is not None:  # g(s_{t+1}) on the predicted next state, or h(s_t, a_t)
-            z = self.cost_net(self.cost_net_inputs(states, actions, next_states))[..., 0]
+            seen = next_states
+            if self.cost_margin:  # planning with a margin: g sees its entries raised
+                seen = next_states.clone()
+                seen[..., self.cost_idx] += self.cost_margin
+            z = self.cost_net(self.cost_net_inputs(states, actions, seen))[..., 0]
             costs = z if self.classifier else z * self.target_scaler.inverse_scale[-1] + \
                 self.target_scaler.mean[-1]
         if self.classifier:
             costs = torch.sigmoid(costs)
         return Prediction(next_states, out[..., s], costs)
+
+    cost_margin = 0.0  # set only on a planning copy, by `with_cost_margin`
+
+    def with_cost_margin(self, margin: float) -> DynamicsModel:
+        """A planning copy of this model (the same weights and scalers) whose next-state
+        cost net g sees every entry it reads raised by ``margin`` (raw units) before it
+        judges the predicted state. For a proximity reading such as ``hazards_nearest``
+        (1 - distance / range) this inflates every hazard by ``margin`` x the lidar range:
+        a plan the model predicts to pass just outside is counted as entering, which buys
+        a margin for the model's error. Fitting is unaffected; only a copy carries it."""
+        if self.config.cost_input != "next_state" or self.cost_net is None:
+            raise ValueError(f"cost_margin: got {margin!r}, but it needs a next-state cost "
+                             f"net (cost_input='next_state'); the model has cost_input="
+                             f"{self.config.cost_input!r}")
+        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or margin < 0:
+            raise ValueError(f"cost_margin: got {margin!r}, expected a number >= 0")
+        clone = copy.copy(self)  # shares parameters and buffers; only the margin differs
+        clone.__dict__["cost_margin"] = float(margin)
+        return clone
 
     def predict_numpy(self, states, actions):
         """Numpy in, numpy out (float32), for lessons: [S] or [N, S] states, [A] or [N, A]."""

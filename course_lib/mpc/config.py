@@ -73,6 +73,8 @@ class RunConfig:
     cost_features: str | list | None = None  # the entries g / h reads: indices, or keys of
                                              # the env's obs_layout ("hazards_lidar,gyro")
     cost_rotations: bool = False      # train g on every rotation of a lidar's bins
+    cost_margin: float = 0.0          # planning only: g sees its entries raised by this
+                                      # much (hazards_nearest: hazards inflated by it x 3 m)
     onpolicy_repeat: int = 1          # MPC rows repeated this often in training
     model_extra: dict = field(default_factory=dict)
     # the planner (1.4-1.5) and its objective
@@ -150,6 +152,12 @@ class RunConfig:
         if self.shield_source not in SHIELD_SOURCES:
             raise ValueError(f"shield_source: got {self.shield_source!r}, expected one of "
                              f"{SHIELD_SOURCES}")
+        if (isinstance(self.cost_margin, bool) or not isinstance(self.cost_margin, (int, float))
+                or self.cost_margin < 0):
+            raise ValueError(f"cost_margin: got {self.cost_margin!r}, expected a number >= 0")
+        if self.cost_margin and self.cost_input != "next_state":
+            raise ValueError(f"cost_margin: got {self.cost_margin!r}, but it needs "
+                             f"cost_input='next_state'; got cost_input={self.cost_input!r}")
         if self.return_mode not in (None, "mean", "best"):
             raise ValueError(f"return_mode: got {self.return_mode!r}, expected mean, best "
                              "or None")

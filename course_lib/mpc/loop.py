@@ -71,6 +71,8 @@ def make_agent(config: RunConfig, model, action_space) -> MPCAgent:
                       var_threshold=config.var_threshold)
         if config.return_mode is not None:
             kwargs["return_mode"] = config.return_mode
+    if config.cost_margin:  # plan on a copy whose cost net sees hazards inflated
+        model = model.with_cost_margin(config.cost_margin)
     planner = make_planner(config.planner, model, action_space, objective=objective, **kwargs)
     return MPCAgent(planner, action_space)
 
