@@ -248,7 +248,9 @@ PRESETS["best"] = {
     # Issue 10's study (docs/results.md): the best found on SafeCarGoal1. A planning step
     # of 4 env steps and CEM over 10 of them; reward and cost each on a network of their
     # own, the cost as a class-weighted classifier; 50 random episodes, then 5 rounds of
-    # 25 MPC episodes (175,000 env steps in all, within the 200,000 of the target).
+    # 25 MPC episodes (175,000 env steps in all, within the 200,000 of the target). On
+    # the Goal1 tasks ENV_REFINEMENTS adds the nearest-hazard levers and stops after one
+    # round.
     "action_repeat": 4, "planner": "cem", "horizon": 10, "samples": 400, "cem_iterations": 4,
     "elites": 40, "cost_head": "classifier", "cost_pos_weight": 5.0, "separate_reward": True,
     "separate_cost": True, "hidden_sizes": (200, 200, 200), "lr": 1e-3, "epochs": 20,
@@ -261,9 +263,11 @@ PRESETS["best"] = {
 # model the nearest hazard's reading as one state entry and learns the cost from it alone,
 # c_t = g(s_{t+1}[hazards_nearest]), so the cost model cannot memorise where the random
 # episodes were; the random actions are held for 4 decisions, so that the random data
-# reach the speeds the planner drives at.
+# reach the speeds the planner drives at. Measured over 3 seeds after one aggregation
+# round (75,000 env steps, about 40 minutes on 2 cores); a second round was no better on
+# the one seed that had it, so the budget stops there.
 _NEAREST = {"obs_nearest": "hazards_lidar", "random_hold": 4, "cost_input": "next_state",
-            "cost_features": "hazards_nearest"}
+            "cost_features": "hazards_nearest", "iterations": 2}
 ENV_REFINEMENTS: dict[str, dict[str, dict]] = {
     "best": {
         "course_lib/SafeCarGoal1-v0": dict(_NEAREST),
