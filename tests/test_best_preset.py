@@ -61,6 +61,7 @@ def test_best_preset_is_a_preset_with_its_levers():
     # random actions held for 4 decisions
     assert (cfg.obs_nearest, cfg.cost_input, cfg.cost_features, cfg.random_hold) == (
         "hazards_lidar", "next_state", "hazards_nearest", 4)
+    assert cfg.cost_margin == 0.03  # the Car plans with its hazards inflated
     # 50 random episodes and rounds of 25 MPC episodes, within the target's 200,000 steps
     steps = 1000 * (cfg.random_episodes + (cfg.iterations - 1) * cfg.episodes_per_iteration)
     assert steps <= 200_000

@@ -263,14 +263,15 @@ PRESETS["best"] = {
 # model the nearest hazard's reading as one state entry and learns the cost from it alone,
 # c_t = g(s_{t+1}[hazards_nearest]), so the cost model cannot memorise where the random
 # episodes were; the random actions are held for 4 decisions, so that the random data
-# reach the speeds the planner drives at. Measured over 3 seeds after one aggregation
-# round (75,000 env steps, about 40 minutes on 2 cores); a second round was no better on
-# the one seed that had it, so the budget stops there.
+# reach the speeds the planner drives at. One aggregation round (75,000 env steps, about
+# 40 minutes on 2 cores): a second was no better on the one seed that had it.
 _NEAREST = {"obs_nearest": "hazards_lidar", "random_hold": 4, "cost_input": "next_state",
             "cost_features": "hazards_nearest", "iterations": 2}
+# On the Car the planner also judges every predicted reading 0.03 higher (hazards
+# inflated by 9 cm): the entries left were plans the model predicted to pass just outside.
 ENV_REFINEMENTS: dict[str, dict[str, dict]] = {
     "best": {
-        "course_lib/SafeCarGoal1-v0": dict(_NEAREST),
+        "course_lib/SafeCarGoal1-v0": {**_NEAREST, "cost_margin": 0.03},
         # the Point turns slowly: look further ahead (issue 10's note: H = 15)
         "course_lib/SafePointGoal1-v0": {**_NEAREST, "horizon": 15},
         "course_lib/SafePointGoal0-v0": {"horizon": 15},
