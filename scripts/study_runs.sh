@@ -95,9 +95,28 @@ foresight() {  # model run, its iteration, data run, its iteration (once per pai
 foresight car_near_g_s0 1 car_heads_s0 2
 foresight car_near_g_s0 2 car_heads_s0 2
 # 9. ... and random exploration with each action held for 4 decisions (the planner's speeds)
-for s in 0 1 2; do  # seeds 0 and 1 with one aggregation round
-  iters=$([ $s -lt 2 ] && echo 2 || echo 1)
+for s in 0 1 2; do  # one aggregation round each; seed 0 a second one
+  iters=$([ $s -eq 0 ] && echo 3 || echo 2)
   run car_near_g_hold4_s$s $iters --env $CAR --preset best --obs-nearest hazards_lidar \
     --cost-input next_state --cost-features hazards_nearest --random-hold 4 --seed $s
 done
 foresight car_near_g_hold4_s0 1 car_heads_s0 2
+foresight car_near_g_hold4_s0 2 car_near_g_hold4_s0 3
+# Planner levers over these three seeds' iteration-2 models (their own table)
+RUNS="car_near_g_hold4_s0 car_near_g_hold4_s1 car_near_g_hold4_s2" ITER=2 \
+  OUT=levers_nearest.jsonl bash scripts/study_levers.sh "" horizon=15 \
+  "objective=feasibility,cost_threshold=0.5" cost_penalty=0.5 cost_margin=0.03
+RUNS=car_near_g_hold4_s0 ITER=2 OUT=levers_nearest.jsonl bash scripts/study_levers.sh horizon=20
+# Where the return goes: the MPC episodes of iteration 2, near a hazard or not
+if ! [ -f $ROOT/stalls.jsonl ]; then
+  $PY scripts/study_stalls.py $ROOT/car_heads_s0 $ROOT/car_best_s1 $ROOT/car_best_s2 \
+    $ROOT/car_near_g_s0 $ROOT/car_near_g_hold4_s0 $ROOT/car_near_g_hold4_s1 \
+    $ROOT/car_near_g_hold4_s2 --iteration 2 --out $ROOT/stalls.jsonl
+fi
+# 10. the best preset as it now is on Goal1 (nearest reading, held random actions, hazards
+# inflated by 0.03 on the Car): closed loop, from scratch
+for s in 0 1; do
+  run car_best_margin_s$s 2 --env $CAR --preset best --cost-margin 0.03 --seed $s
+done
+run point_near_hold4_s0 2 --env course_lib/SafePointGoal1-v0 --preset best --cost-margin 0 \
+  --seed 0
