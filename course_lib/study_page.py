@@ -133,7 +133,8 @@ def lever_rows(records: list[dict]) -> list[dict]:
 
 # The groups of fixed models the planner levers were played over, one file each.
 LEVER_GROUPS = {
-    "levers.jsonl": "the best preset's models after the random phase",
+    "levers.jsonl": "the earlier best preset's models (no nearest reading), after the random "
+                    "phase",
     "levers_nearest.jsonl": "the nearest-reading models after one aggregation round",
 }
 
@@ -389,7 +390,12 @@ def _target_line(runs: list[Path]) -> list[str]:
                      f"{seed_means['goals'].mean():.1f} ± {seed_means['goals'].std():.1f} "
                      "(mean of the seeds' means ± their spread), after at most "
                      f"{max(st for _, st in items):,} env steps.")
+    now = {env_id.split("/")[-1]: settings(make_config("best", mode="interactive",
+                                                       env_id=env_id).to_dict())
+           for env_id in TARGET_RETURN}
     return ["### The `best` preset against the target", "",
+            "The preset as it is now, as the settings that differ from `fast`: "
+            + "; ".join(f"{name}: {text}" for name, text in now.items()) + ".", "",
             "Runs with the `best` preset's settings (their budgets and evaluation counts may "
             "be smaller); the last iteration's evaluation episodes and, where run, the "
             "separate evaluation of the final model.", "", *lines, ""]
