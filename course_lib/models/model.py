@@ -145,20 +145,21 @@ class DynamicsModel(nn.Module):
         """What ``cost_net`` reads, standardised: the chosen entries of the next state
         (``cost_input="next_state"``) or of the current state followed by the action
         (``"state_features"``)."""
-        if self.config.cost_input == "next_state":
-            return self.cost_inputs(next_states)
+        if self.config.cost_input == "next_state":  # raised by a planning copy's margin
+            return self.cost_inputs(next_states, self.cost_margin)
         idx, s = self.cost_idx, self.state_dim
         mean, std = self.input_scaler.mean, self.input_scaler.std
         return torch.cat([(states[..., idx] - mean[idx]) / std[idx],
                           (actions - mean[s:]) / std[s:]], dim=-1)
 
-    def cost_inputs(self, next_states: torch.Tensor) -> torch.Tensor:
-        """Raw next states -> the standardised entries the next-state cost net reads."""
+    def cost_inputs(self, next_states: torch.Tensor, margin: float = 0.0) -> torch.Tensor:
+        """Raw next states -> the standardised entries the next-state cost net reads,
+        each raised by ``margin`` first (see `with_cost_margin`)."""
         idx = self.cost_idx
         mean, std = self.input_scaler.mean[idx], self.input_scaler.std[idx]
         if self.config.cost_rotations:  # one scale for every bin, so a rotation is exact
             mean, std = mean.mean(), std.mean()
-        return (next_states[..., idx] - mean) / std
+        return (next_states[..., idx] + margin - mean) / std
 
     def forward_standardized(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Raw (s, a) -> the network's standardised outputs (with autograd; used by fit)."""
@@ -180,11 +181,7 @@ class DynamicsModel(nn.Module):
         next_states = states + out[..., :s]  # eq. 5: s_{t+1} = s_t + f_theta(s_t, a_t)
         costs = out[..., s + 1]
         if self.cost_net is not None:  # g(s_{t+1}) on the predicted next state, or h(s_t, a_t)
-            seen = next_states
-            if self.cost_margin:  # planning with a margin: g sees its entries raised
-                seen = next_states.clone()
-                seen[..., self.cost_idx] += self.cost_margin
-            z = self.cost_net(self.cost_net_inputs(states, actions, seen))[..., 0]
+            z = self.cost_net(self.cost_net_inputs(states, actions, next_states))[..., 0]
             costs = z if self.classifier else z * self.target_scaler.inverse_scale[-1] + \
                 self.target_scaler.mean[-1]
         if self.classifier:
