@@ -107,12 +107,6 @@ RUNS="car_near_g_hold4_s0 car_near_g_hold4_s1 car_near_g_hold4_s2" ITER=2 \
   OUT=levers_nearest.jsonl bash scripts/study_levers.sh "" horizon=15 \
   "objective=feasibility,cost_threshold=0.5" cost_penalty=0.5 cost_margin=0.03
 RUNS=car_near_g_hold4_s0 ITER=2 OUT=levers_nearest.jsonl bash scripts/study_levers.sh horizon=20
-# Where the return goes: the MPC episodes of iteration 2, near a hazard or not
-if ! [ -f $ROOT/stalls.jsonl ]; then
-  $PY scripts/study_stalls.py $ROOT/car_heads_s0 $ROOT/car_best_s1 $ROOT/car_best_s2 \
-    $ROOT/car_near_g_s0 $ROOT/car_near_g_hold4_s0 $ROOT/car_near_g_hold4_s1 \
-    $ROOT/car_near_g_hold4_s2 --iteration 2 --out $ROOT/stalls.jsonl
-fi
 # 10. the best preset as it now is on Goal1 (nearest reading, held random actions, hazards
 # inflated by 0.03 on the Car): closed loop, from scratch
 for s in 0 1; do
@@ -120,3 +114,15 @@ for s in 0 1; do
 done
 run point_near_hold4_s0 2 --env course_lib/SafePointGoal1-v0 --preset best --cost-margin 0 \
   --seed 0
+# ... on the lever table's episode seeds (planner_probe skips what it has already)
+$PY scripts/planner_probe.py $ROOT/car_best_margin_s0 --iteration 2 --episodes 10 \
+  --out $ROOT/planner_probe.jsonl --set ""
+$PY scripts/planner_probe.py $ROOT/point_near_hold4_s0 --iteration 2 --episodes 10 \
+  --out $ROOT/planner_probe.jsonl --set "" --set cost_margin=0.03
+# Where the return goes: the MPC episodes of iteration 2, near a hazard or not
+if ! [ -f $ROOT/stalls.jsonl ]; then
+  $PY scripts/study_stalls.py $ROOT/car_heads_s0 $ROOT/car_best_s1 $ROOT/car_best_s2 \
+    $ROOT/car_near_g_s0 $ROOT/car_near_g_hold4_s0 $ROOT/car_near_g_hold4_s1 \
+    $ROOT/car_near_g_hold4_s2 $ROOT/car_best_margin_s0 $ROOT/car_best_margin_s1 \
+    --iteration 2 --out $ROOT/stalls.jsonl
+fi

@@ -264,7 +264,7 @@ PRESETS["best"] = {
 # c_t = g(s_{t+1}[hazards_nearest]), so the cost model cannot memorise where the random
 # episodes were; the random actions are held for 4 decisions, so that the random data
 # reach the speeds the planner drives at. One aggregation round (75,000 env steps, about
-# 40 minutes on 2 cores): a second was no better on the one seed that had it.
+# 25 minutes a run on 2 cores): a second was no better on the one seed that had it.
 _NEAREST = {"obs_nearest": "hazards_lidar", "random_hold": 4, "cost_input": "next_state",
             "cost_features": "hazards_nearest", "iterations": 2}
 # On the Car the planner also judges every predicted reading 0.03 higher (hazards
