@@ -34,8 +34,9 @@ SHOWN = ("action_repeat", "obs_nearest", "random_hold", "planner", "horizon", "s
          "cem_iterations", "elites", "cost_head", "cost_pos_weight", "separate_reward", "separate_cost", "cost_input",
          "cost_features", "cost_rotations", "cost_margin", "cost_lookahead", "onpolicy_repeat",
          "cost_penalty", "objective", "cost_threshold", "shield", "ensemble_size",
-         "disagreement_penalty", "test_split", "epochs", "random_episodes",
-         "episodes_per_iteration")
+         "disagreement_penalty", "value_weight", "cost_to_go_weight", "return_mode",
+         "keep_elites", "noise_beta", "replan_every", "test_split", "epochs",
+         "random_episodes", "episodes_per_iteration")
 
 
 def settings(config: dict, against: dict | None = None) -> str:
@@ -136,6 +137,9 @@ LEVER_GROUPS = {
     "levers.jsonl": "the earlier best preset's models (no nearest reading), after the random "
                     "phase",
     "levers_nearest.jsonl": "the nearest-reading models after one aggregation round",
+    "levers_margin.jsonl": "the best preset's models (nearest reading, hazards inflated "
+                           "by 9 cm) after one aggregation round; a value_weight row fits "
+                           "the value past the horizon on the run's 25 MPC episodes first",
 }
 
 

@@ -2,7 +2,9 @@
 
 The model is fixed (a run folder's checkpoint); only the planner, its objective and the
 shield change, so the differences are the planner's alone. Appends one JSON line per
-condition to ``--out`` (resumable: conditions already there are skipped).
+condition to ``--out`` (resumable: conditions already there are skipped). A condition
+with ``value_weight`` or ``cost_to_go_weight`` on a model saved without a value fits one
+first, on the run's MPC episodes up to ``--iteration`` (as the loop would have).
 
     .venv/bin/python scripts/planner_probe.py runs/study/car_heads_s0 --iteration 1 \\
         --episodes 3 --out runs/study/planner_probe.jsonl \\
@@ -32,10 +34,34 @@ def parse(text: str) -> dict:
     return out
 
 
+def episodes_of(folder, iteration: int):
+    """The transitions a run had collected when it fitted ``iteration`` (random + MPC)."""
+    from course_lib.models import ReplayBuffer
+
+    buffer = None
+    for it in folder.iterations_started():
+        if it > iteration:
+            break
+        for phase in ("random", "mpc"):
+            for i in range(folder.count(it, phase)):
+                _, arrays = folder.load_episode(it, phase, i)
+                if buffer is None:
+                    buffer = ReplayBuffer(arrays["states"].shape[1], arrays["actions"].shape[1])
+                buffer.add_episode(**arrays, iteration=it)
+    return buffer.arrays()
+
+
 def main() -> None:
     from course_lib.models import DynamicsModel
     from course_lib.mpc.agent import run_episode
-    from course_lib.mpc.loop import episode_seed, make_agent, make_env, make_shield, shielded
+    from course_lib.mpc.loop import (
+        episode_seed,
+        fit_value,
+        make_agent,
+        make_env,
+        make_shield,
+        shielded,
+    )
     from course_lib.mpc.runfolder import RunFolder
     from course_lib.safety import ShieldedAgent
 
@@ -52,6 +78,7 @@ def main() -> None:
     base = folder.config()
     iteration = args.iteration or folder.latest_checkpoint()[0]
     model = DynamicsModel.load(folder.checkpoint_path(iteration), device="cpu")
+    saved_value = model.value
     out = Path(args.out)
     done = set()
     if out.exists():
@@ -63,6 +90,15 @@ def main() -> None:
         if key in done:
             continue
         cfg = base.replace(**changes)
+        model.value = saved_value
+        if (cfg.value_weight > 0 or cfg.cost_to_go_weight > 0) and (
+                model.value is None or model.value.discount != cfg.value_discount):
+            # a run trained without a value (or another discount): fit one on its MPC
+            # episodes up to this iteration, as the loop would have
+            model.value, scores = fit_value(episodes_of(folder, iteration), model.state_dim,
+                                            cfg.value_discount,
+                                            seed=base.seed * 1000 + iteration)
+            print("value fit:", scores, flush=True)
         env = make_env(cfg)
         agent = make_agent(cfg, model, env.action_space)
         if shielded(cfg, "eval"):

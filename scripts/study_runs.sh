@@ -109,7 +109,7 @@ RUNS="car_near_g_hold4_s0 car_near_g_hold4_s1 car_near_g_hold4_s2" ITER=2 \
 RUNS=car_near_g_hold4_s0 ITER=2 OUT=levers_nearest.jsonl bash scripts/study_levers.sh horizon=20
 # 10. the best preset as it now is on Goal1 (nearest reading, held random actions, hazards
 # inflated by 0.03 on the Car): closed loop, from scratch
-for s in 0 1; do
+for s in 0 1 2; do
   run car_best_margin_s$s 2 --env $CAR --preset best --cost-margin 0.03 --seed $s
 done
 run point_near_hold4_s0 2 --env course_lib/SafePointGoal1-v0 --preset best --cost-margin 0 \
@@ -124,5 +124,13 @@ if ! [ -f $ROOT/stalls.jsonl ]; then
   $PY scripts/study_stalls.py $ROOT/car_heads_s0 $ROOT/car_best_s1 $ROOT/car_best_s2 \
     $ROOT/car_near_g_s0 $ROOT/car_near_g_hold4_s0 $ROOT/car_near_g_hold4_s1 \
     $ROOT/car_near_g_hold4_s2 $ROOT/car_best_margin_s0 $ROOT/car_best_margin_s1 \
-    --iteration 2 --out $ROOT/stalls.jsonl
+    $ROOT/car_best_margin_s2 --iteration 2 --out $ROOT/stalls.jsonl
 fi
+# 11. Planner levers over the margin preset's three iteration-2 models: a value past the
+# horizon (fitted on each run's 25 MPC episodes, as the loop would), and iCEM's coloured
+# noise, kept elites and best sample against the dithering of the stalled episodes
+M="car_best_margin_s0 car_best_margin_s1 car_best_margin_s2"
+RUNS="$M" ITER=2 OUT=levers_margin.jsonl bash scripts/study_levers.sh "" \
+  "noise_beta=2,keep_elites=0.3,return_mode=best"
+RUNS=car_best_margin_s0 ITER=2 OUT=levers_margin.jsonl bash scripts/study_levers.sh \
+  "value_weight=1,value_discount=0.9" "value_weight=1,value_discount=0.97" noise_beta=2

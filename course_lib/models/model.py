@@ -77,6 +77,9 @@ class DynamicsModel(nn.Module):
                                          c.activation))
         self.input_scaler = Standardizer(in_dim)
         self.target_scaler = Standardizer(out_dim)
+        # a `ValueFunction` fitted after the model on the MPC episodes (None until then);
+        # saved with the model, read by a planner as its terminal value
+        self.value = None
         self.n_fits = 0  # how many times `fit` ran (part of each fit's batch-order seed)
         self.reset_parameters()
         target = resolve_device(self.config.device if device is None else device)
@@ -265,9 +268,10 @@ class DynamicsModel(nn.Module):
     def save(self, path) -> None:
         """Weights, scaler statistics and config in one file, written atomically."""
         state = {k: v.detach().cpu() for k, v in self.state_dict().items()}
+        value = self.value.settings() if self.value is not None else None
         save_checkpoint(path, {"config": self.config.to_dict(), "state_dim": self.state_dim,
                                "action_dim": self.action_dim, "n_fits": self.n_fits,
-                               "state_dict": state})
+                               "state_dict": state, "value": value})
 
     @classmethod
     def load(cls, path, device="auto") -> DynamicsModel:
@@ -280,6 +284,10 @@ class DynamicsModel(nn.Module):
         try:
             config = ModelConfig.from_dict(payload["config"])
             model = cls(payload["state_dim"], payload["action_dim"], config, device="cpu")
+            if payload.get("value"):  # the value past the horizon, when one was fitted
+                from course_lib.models.value import ValueFunction
+
+                model.value = ValueFunction(**payload["value"])
             model.load_state_dict(payload["state_dict"])
         except (KeyError, ValueError, RuntimeError, TypeError) as err:
             raise CheckpointError(f"checkpoint {str(path)!r} does not match a DynamicsModel "

@@ -87,12 +87,21 @@ class RunConfig:
     init_std: float | None = None
     var_threshold: float = 0.01
     return_mode: str | None = None    # "mean" or "best"; None: the planner's default
+    keep_elites: float = 0.0          # CEM: share of the elites kept for the next iteration
+                                      # and, shifted, the next decision (iCEM; 0 = none)
+    noise_beta: float = 0.0           # CEM: coloured sampling noise 1/f^beta (0 = white)
+    replan_every: int = 1             # decisions each plan is followed before replanning
     objective: str = "penalty"        # penalty, lowest_cost or feasibility
     discount: float = 1.0             # gamma on predicted rewards
     cost_penalty: float = 1.0         # lambda
     cost_threshold: float = 0.0       # d, over the horizon (feasibility rule, robust CEM)
     worst_case: bool | None = None    # max cost over ensemble members; None: rce yes, else no
     disagreement_penalty: float = 0.0  # beta: J_c + beta * spread of J_c over members
+    # a value past the horizon (course_lib.models.value), fitted after each model fit on
+    # the MPC episodes so far: J_r + w_r gamma^H V_r(s_H), J_c + w_c V_c(s_H)
+    value_weight: float = 0.0         # w_r (0: no value, the thesis)
+    cost_to_go_weight: float = 0.0    # w_c (0: no cost-to-go)
+    value_discount: float = 0.97      # gamma of V_r and V_c, per decision
     # the shield of thesis 1.6 in the loop: off, random (iteration 1's exploration, with
     # the simulator), mpc (MPC actions checked by the learned model) or both
     shield: str = "off"
@@ -114,7 +123,7 @@ class RunConfig:
                 "eval_episodes": 0, "action_repeat": 1, "buffer_capacity": 1, "batch_size": 1,
                 "epochs": 1, "ensemble_size": 1, "horizon": 1, "samples": 1, "elites": 1,
                 "cem_iterations": 1, "seed": 0, "cost_lookahead": 0, "onpolicy_repeat": 1,
-                "shield_lookahead": 1, "random_hold": 1}
+                "shield_lookahead": 1, "random_hold": 1, "replan_every": 1}
         for name, low in ints.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
@@ -131,6 +140,9 @@ class RunConfig:
             raise ValueError(f"planner: got {self.planner!r}, expected one of {PLANNER_NAMES}")
         if self.objective not in RULES:
             raise ValueError(f"objective: got {self.objective!r}, expected one of {RULES}")
+        if self.replan_every > self.horizon:
+            raise ValueError(f"replan_every: got {self.replan_every}, expected at most "
+                             f"horizon = {self.horizon}")
         if self.planner != "rs" and self.elites > self.samples:
             raise ValueError(f"elites: got {self.elites}, expected at most samples = "
                              f"{self.samples}")
@@ -142,6 +154,12 @@ class RunConfig:
                 raise ValueError(f"{name}: got {getattr(self, name)!r}, expected a dict")
         if not isinstance(self.alpha, (int, float)) or not 0 <= self.alpha < 1:
             raise ValueError(f"alpha: got {self.alpha!r}, expected a number in [0, 1)")
+        for name, top in (("keep_elites", 1.0), ("noise_beta", None)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0 \
+                    or (top is not None and value > top):
+                bounds = "in [0, 1]" if top is not None else ">= 0"
+                raise ValueError(f"{name}: got {value!r}, expected a number {bounds}")
         if not isinstance(self.var_threshold, (int, float)) or self.var_threshold < 0:
             raise ValueError(f"var_threshold: got {self.var_threshold!r}, expected >= 0")
         if self.init_std is not None and (not isinstance(self.init_std, (int, float))
@@ -163,7 +181,13 @@ class RunConfig:
                              "or None")
         # The objective and the model check their own values; build them once to fail early.
         Objective(rule=self.objective, discount=self.discount, cost_penalty=self.cost_penalty,
-                  cost_threshold=self.cost_threshold, disagreement=self.disagreement_penalty)
+                  cost_threshold=self.cost_threshold, disagreement=self.disagreement_penalty,
+                  value_weight=self.value_weight, cost_to_go_weight=self.cost_to_go_weight)
+        if (isinstance(self.value_discount, bool)
+                or not isinstance(self.value_discount, (int, float))
+                or not 0.0 < self.value_discount < 1.0):
+            raise ValueError(f"value_discount: got {self.value_discount!r}, expected a number "
+                             "in (0, 1)")
         self.model_config()
 
     def model_config(self, obs_layout: dict | None = None):

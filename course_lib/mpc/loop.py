@@ -64,17 +64,38 @@ def make_agent(config: RunConfig, model, action_space) -> MPCAgent:
     objective = Objective(rule=config.objective, discount=config.discount,
                           cost_penalty=config.cost_penalty,
                           cost_threshold=config.cost_threshold, worst_case=bool(worst_case),
-                          disagreement=config.disagreement_penalty)
+                          disagreement=config.disagreement_penalty,
+                          value_weight=config.value_weight,
+                          cost_to_go_weight=config.cost_to_go_weight)
     if config.planner in ("cem", "rce"):
         kwargs.update(n_elites=config.elites, n_iterations=config.cem_iterations,
                       alpha=config.alpha, init_std=config.init_std,
                       var_threshold=config.var_threshold)
         if config.return_mode is not None:
             kwargs["return_mode"] = config.return_mode
+        kwargs.update(keep_elites=config.keep_elites, noise_beta=config.noise_beta)
+    if objective.uses_terminal and getattr(model, "value", None) is not None:
+        kwargs["terminal"] = model.value  # fitted on the MPC episodes (none: plain objective)
     if config.cost_margin:  # plan on a copy whose cost net sees hazards inflated
         model = model.with_cost_margin(config.cost_margin)
     planner = make_planner(config.planner, model, action_space, objective=objective, **kwargs)
-    return MPCAgent(planner, action_space)
+    return MPCAgent(planner, action_space, replan_every=config.replan_every)
+
+
+def fit_value(data, state_dim: int, discount: float, seed: int = 0, device="cpu"):
+    """The value past the horizon (`ValueFunction`) on the MPC episodes of ``data``
+    (`Transitions`; rows of iteration >= 2), and its held-out scores; ``(None, None)``
+    with fewer than 2 such episodes. Iteration 1's random actions are not the planner's
+    policy, so they are left out and the first planner goes without a value."""
+    from course_lib.models.value import ValueFunction
+
+    rows = data.iterations >= 2
+    if len(np.unique(data.episodes[rows])) < 2:
+        return None, None
+    value = ValueFunction(state_dim, discount=discount, seed=seed).to(device)
+    scores = value.fit(data.states[rows], data.rewards[rows], data.costs[rows],
+                       data.next_states[rows], data.episodes[rows])
+    return value, scores
 
 
 def make_shield(config: RunConfig, env, model=None):
@@ -215,12 +236,26 @@ class _Session:
         curve = model.fit(data, epochs=cfg.epochs, warm_start=cfg.warm_start,
                           progress=cfg.progress, seed=cfg.seed * 1000 + iteration)
         self.folder.save_curve(iteration, curve.to_dict())
+        if cfg.value_weight > 0 or cfg.cost_to_go_weight > 0:
+            self._fit_value(model, buffer, iteration)
         model.save(self.folder.checkpoint_path(iteration))
         self.model, self.model_iteration = model, iteration
         self.losses = (curve.train_loss[-1], curve.test_loss[-1])
         if cfg.verbose:
             _write(f"iter {iteration} fit: train loss {self.losses[0]:.4g}, "
                    f"val loss {self.losses[1]:.4g}, {curve.train_s:.1f} s", self.log)
+
+    def _fit_value(self, model, buffer, iteration: int) -> None:
+        cfg = self.config
+        model.value, scores = fit_value(buffer.arrays(), model.state_dim, cfg.value_discount,
+                                        seed=cfg.seed * 1000 + iteration, device=model.device)
+        if scores is None:
+            return
+        atomic_write_json(self.folder.path / "curves" / f"value_{iteration:03d}.json", scores)
+        if cfg.verbose:
+            _write(f"iter {iteration} value fit on {scores['n_train']} MPC transitions: "
+                   f"held-out R^2 reward-to-go {scores['r2_reward']:.3f}, cost-to-go "
+                   f"{scores['r2_cost']:.3f}", self.log)
 
     # --------------------------------------------------------------- the loop
     def run(self) -> RunResult:
@@ -375,5 +410,5 @@ def _write(line: str, log) -> None:
     tqdm.write(line)
 
 
-__all__ = ["RunResult", "episode_seed", "evaluate", "make_agent", "make_env", "make_model",
+__all__ = ["RunResult", "episode_seed", "evaluate", "fit_value", "make_agent", "make_env", "make_model",
            "make_shield", "shielded", "summarize", "train"]

@@ -98,7 +98,7 @@ class Planner(abc.ABC):
 
     def __init__(self, model: BatchedModel, action_low, action_high, *, horizon: int = 5,
                  n_samples: int = 100, objective: Objective | None = None, seed: int = 0,
-                 action_space=None, record_states: bool = False):
+                 action_space=None, record_states: bool = False, terminal=None):
         if not isinstance(model, BatchedModel):
             raise ValueError(f"model: got {type(model).__name__}, expected an object with "
                              "state_dim, action_dim, n_members, device and predict()")
@@ -111,6 +111,10 @@ class Planner(abc.ABC):
         if not isinstance(self.objective, Objective):
             raise ValueError(f"objective: got {type(objective).__name__}, expected an Objective")
         self.record_states = bool(record_states)
+        if terminal is not None and not callable(terminal):
+            raise ValueError(f"terminal: got {type(terminal).__name__}, expected a callable "
+                             "mapping states [E, K, S] to (V_r, V_c), e.g. a ValueFunction")
+        self.terminal = terminal  # the value past the horizon (None: the plain objective)
         self._low_t = torch.as_tensor(self.low, dtype=torch.float32)
         self._high_t = torch.as_tensor(self.high, dtype=torch.float32)
         self.generator = torch.Generator()
@@ -127,6 +131,10 @@ class Planner(abc.ABC):
 
     def reset(self) -> None:  # noqa: B027 - a hook: planners without memory need nothing
         """Forget what the previous decision left behind (called at each episode start)."""
+
+    def advance(self) -> None:  # noqa: B027 - a hook: planners without memory need nothing
+        """One decision passed without a plan (the agent applied a stored action): a
+        planner with a warm start moves it on by one step."""
 
     def check_action_space(self, action_space) -> None:
         """Raise ValueError unless this planner's bounds are the env's action space."""
@@ -148,7 +156,10 @@ class Planner(abc.ABC):
         rollout (one batched model call per horizon step)."""
         roll = rollout(self.model, state, sequences.to(self.model.device),
                        keep_states=self.record_states)
-        returns, costs = self.objective.totals(roll.rewards, roll.costs)
+        terminal = None
+        if self.terminal is not None and self.objective.uses_terminal:
+            terminal = self.terminal(roll.final)
+        returns, costs = self.objective.totals(roll.rewards, roll.costs, terminal)
         returns, costs = returns.float().cpu(), costs.float().cpu()
         return returns, costs, self.objective.score(returns, costs), roll
 

@@ -11,6 +11,20 @@ smoothed with the previous values::
 It stops after ``n_iterations`` or once the largest variance falls below
 ``var_threshold``. Between decisions the final mean is shifted one step forward (warm
 start), because the rest of the previous plan is still a good guess for the next one.
+
+Two options from iCEM (Pinneri et al. 2020) answer a failure issue 10 measured on Goal1:
+the car dithers in place although every elite plan would carry it towards the goal. The
+elites split between ways round (reverse, or turn and drive), their mean is a plan that
+does neither, and each decision executes the first action of another compromise.
+
+* ``keep_elites`` (a fraction of ``n_elites``): that many of the best sequences survive
+  into the next CEM iteration's samples, and those of a decision's last iteration,
+  shifted one step, into the next decision's first samples. A plan found once stays a
+  candidate, so consecutive decisions can follow the same plan. K stays the budget: the
+  kept sequences replace fresh samples.
+* ``noise_beta`` (beta >= 0): the sampling noise along the horizon is coloured, with
+  power spectrum 1 / f^beta (0 = white, the thesis). beta of 2-3 draws smooth
+  sequences, such as a sustained turn, that white noise almost never draws.
 """
 
 from __future__ import annotations
@@ -40,7 +54,8 @@ class CEM(Planner):
                  n_samples: int = 100, n_elites: int = 10, n_iterations: int = 5,
                  alpha: float = 0.1, init_std: float | None = None,
                  var_threshold: float = 0.01, sampling: str = "truncated",
-                 return_mode: str = "mean", warm_start: bool = True, **kwargs):
+                 return_mode: str = "mean", warm_start: bool = True,
+                 keep_elites: float = 0.0, noise_beta: float = 0.0, **kwargs):
         self.n_elites = check_int("n_elites", n_elites)
         self.n_iterations = check_int("n_iterations", n_iterations)
         if not isinstance(alpha, (int, float)) or isinstance(alpha, bool) or not 0 <= alpha < 1:
@@ -53,6 +68,15 @@ class CEM(Planner):
             raise ValueError(f"sampling: got {sampling!r}, expected one of {SAMPLING}")
         if return_mode not in RETURN_MODES:
             raise ValueError(f"return_mode: got {return_mode!r}, expected one of {RETURN_MODES}")
+        for name, value, top in (("keep_elites", keep_elites, 1.0),
+                                 ("noise_beta", noise_beta, None)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0 \
+                    or (top is not None and value > top):
+                bounds = "in [0, 1]" if top is not None else ">= 0"
+                raise ValueError(f"{name}: got {value!r}, expected a number {bounds}")
+        self.n_keep = int(round(float(keep_elites) * self.n_elites))
+        self.noise_beta = float(noise_beta)
+        self._kept: torch.Tensor | None = None  # the last decision's best, for the next
         self.alpha, self.var_threshold = float(alpha), float(var_threshold)
         self.init_std, self.sampling, self.return_mode = init_std, sampling, return_mode
         self.warm_start = bool(warm_start)
@@ -65,6 +89,15 @@ class CEM(Planner):
 
     def reset(self) -> None:
         self._previous = None
+        self._kept = None
+
+    def advance(self) -> None:
+        """A decision passed on the stored plan: shift the warm start (and the kept
+        elites) one step, holding the last action."""
+        if self._previous is not None:
+            self._previous = torch.cat([self._previous[1:], self._previous[-1:]])
+        if self._kept is not None:
+            self._kept = torch.cat([self._kept[:, 1:], self._kept[:, -1:]], dim=1)
 
     def initial_distribution(self) -> tuple[torch.Tensor, torch.Tensor]:
         """mu and sigma ``[H, A]`` to start a decision: the shifted previous mean if there is
@@ -83,10 +116,15 @@ class CEM(Planner):
         ``"truncated"`` draws exactly from the truncated normal by inverting its CDF (no
         rejection loop); ``"clipped"`` draws from the normal and clips to the bounds.
         """
-        shape = (self.n_samples, self.horizon, self.action_dim)
+        return self._draw(self.n_samples, mean, std)
+
+    def _draw(self, n: int, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
+        shape = (n, self.horizon, self.action_dim)
         mu, sigma = mean.double(), std.double().clamp(min=1e-6)
         low, high = self._low_t.double(), self._high_t.double()
-        if self.sampling == "clipped":
+        if self.noise_beta > 0:  # coloured noise, then clipped to the bounds
+            x = mu + sigma * self.coloured_noise(shape)
+        elif self.sampling == "clipped":
             z = torch.randn(shape, generator=self.generator, dtype=torch.float64)
             x = mu + sigma * z
         else:
@@ -97,16 +135,40 @@ class CEM(Planner):
             x = mu + sigma * torch.special.ndtri(p)
         return torch.minimum(torch.maximum(x, low), high).float()
 
+    def coloured_noise(self, shape: tuple[int, int, int]) -> torch.Tensor:
+        """Standard normal noise ``[K, H, A]`` whose power along H falls as 1 / f^beta:
+        white Gaussian spectra shaped by f^(-beta / 2), back to time by the inverse real
+        FFT, then scaled to unit variance per step."""
+        n, horizon, dim = shape
+        freqs = torch.fft.rfftfreq(horizon, dtype=torch.float64)
+        freqs[0] = freqs[1] if horizon > 1 else 1.0          # no infinite power at f = 0
+        scale = freqs ** (-self.noise_beta / 2)
+        m = len(freqs)
+        spec = torch.complex(torch.randn(n, dim, m, generator=self.generator, dtype=torch.float64),
+                             torch.randn(n, dim, m, generator=self.generator, dtype=torch.float64))
+        z = torch.fft.irfft(spec * scale, n=horizon, dim=-1)       # [K, A, H]
+        z = z / z.std(dim=0, keepdim=True).clamp(min=1e-12)
+        return z.transpose(1, 2)
+
     def _plan(self, state) -> PlanInfo:
         mean, std = self.initial_distribution()
         var = std**2
         steps: list[CEMStep] = []
         bests = []                                   # (sequence, J_r, J_c) per iteration
+        kept = None
+        if self.n_keep and self._kept is not None:   # last decision's best, one step on
+            kept = torch.cat([self._kept[:, 1:], self._kept[:, -1:]], dim=1)
         for _ in range(self.n_iterations):
-            sequences = self.sample(mean, var.sqrt())                       # [K, H, A]
+            if kept is None:
+                sequences = self.sample(mean, var.sqrt())                   # [K, H, A]
+            else:  # the kept sequences take the place of as many fresh samples
+                fresh = self._draw(self.n_samples - len(kept), mean, var.sqrt())
+                sequences = torch.cat([fresh, kept])
             returns, costs, scores, roll = self.evaluate(state, sequences)
             order = self.objective.rank(returns, costs)
             elites = sequences[order[: self.n_elites]]                      # [n_elites, H, A]
+            if self.n_keep:
+                kept = elites[: self.n_keep]
             steps.append(CEMStep(
                 mean=mean.numpy().copy(), std=var.sqrt().numpy().copy(),
                 returns=returns.numpy(), costs=costs.numpy(),
@@ -126,5 +188,6 @@ class CEM(Planner):
         else:
             chosen, chosen_return, chosen_cost = mean, np.nan, np.nan
         self._previous = chosen.clone()
+        self._kept = kept.clone() if kept is not None else None
         return self._info(sequences, returns, costs, scores, chosen, chosen_return,
                           chosen_cost, roll, iterations=steps)

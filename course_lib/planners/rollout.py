@@ -22,11 +22,13 @@ from course_lib.protocols import BatchedModel
 
 
 class Rollout(NamedTuple):
-    """Predicted rewards and costs ``[E, K, H]``; ``states`` ``[E, K, H+1, S]`` if kept."""
+    """Predicted rewards and costs ``[E, K, H]``; ``states`` ``[E, K, H+1, S]`` if kept;
+    ``final`` ``[E, K, S]``, the predicted s_{t+H} (where a terminal value is read)."""
 
     rewards: torch.Tensor
     costs: torch.Tensor
     states: torch.Tensor | None
+    final: torch.Tensor | None = None
 
 
 def as_state(model: BatchedModel, state) -> torch.Tensor:
@@ -83,4 +85,4 @@ def rollout(model: BatchedModel, state, actions: torch.Tensor, *,
         if path is not None:
             path.append(states)
     kept = torch.stack(path, dim=2) if path is not None else None         # [E, K, H+1, S]
-    return Rollout(rewards, costs, kept)
+    return Rollout(rewards, costs, kept, states)

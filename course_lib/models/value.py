@@ -1,0 +1,194 @@
+"""A value beyond the horizon: the reward-to-go and cost-to-go of the data's policy.
+
+The plan of MPC ends after H decisions, so anything the car would gain or pay after that
+is invisible to it. Issue 10's study measured what this costs on Goal1: a car that meets a
+hazard between itself and the goal stops at the hazard's edge, because every detour lowers
+the reward it can see within H steps. The thesis names a value past the horizon as its
+first item of future work (section 4.2). `ValueFunction` is that value, learned from the
+episodes the MPC agent itself drove:
+
+    V_r(s_t) = sum_k gamma^k r_{t+k}      (discounted reward-to-go)
+    V_c(s_t) = sum_k gamma^k c_{t+k}      (discounted cost-to-go)
+
+Both are Monte Carlo sums over each recorded episode. Goal1 episodes end only at the time
+limit, so the sum at an episode's last row is cut short; `fit` therefore bootstraps that
+tail with the value's own estimate of the last next state, refitting a few rounds (round
+1 uses a tail of 0). A planner then scores a plan by J_r + w_r gamma^H V_r(s_H) and adds
+w_c V_c(s_H) to its J_c (`course_lib.planners.Objective`).
+
+The value is the value of the policy that drove the data (the previous iteration's
+planner), not of the optimal one: states from which that planner went on to reach goals
+score high, states where it stalled score low.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from course_lib.config import check_positive
+from course_lib.models.network import DynamicsNet
+from course_lib.models.scaler import Standardizer
+
+
+def discounted_to_go(values: np.ndarray, episodes: np.ndarray, discount: float,
+                     tails: np.ndarray | None = None) -> np.ndarray:
+    """sum_k gamma^k values[t+k] within each episode, rows in time order.
+
+    ``episodes`` gives each row's episode id (rows of an episode contiguous); ``tails``,
+    one number per row, is added after the last row of each episode (discounted once
+    more): the estimated value of the state the recording stopped in. Only the entries at
+    episode ends are read.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    episodes = np.asarray(episodes)
+    if values.ndim != 1 or episodes.shape != values.shape:
+        raise ValueError(f"values, episodes: got shapes {values.shape} and {episodes.shape}, "
+                         "expected equal 1-D shapes")
+    if not 0.0 < discount < 1.0:
+        raise ValueError(f"discount: got {discount!r}, expected a number in (0, 1)")
+    out = np.empty_like(values)
+    running = 0.0
+    for t in range(len(values) - 1, -1, -1):
+        if t == len(values) - 1 or episodes[t + 1] != episodes[t]:  # an episode's last row
+            running = 0.0 if tails is None else float(tails[t])
+        running = values[t] + discount * running
+        out[t] = running
+    return out
+
+
+class ValueFunction(nn.Module):
+    """V_r(s) and V_c(s) from a state, one network with two outputs (see the module text).
+
+    ``discount`` gamma in (0, 1) sets how far past the horizon it looks (about
+    1 / (1 - gamma) decisions); ``hidden_sizes`` the network; ``seed`` its initial weights
+    and batch order (same seed, same data, same value).
+    """
+
+    def __init__(self, state_dim: int, discount: float = 0.97, hidden_sizes=(64, 64),
+                 seed: int = 0):
+        super().__init__()
+        check_positive("state_dim", state_dim, integer=True)
+        if isinstance(discount, bool) or not isinstance(discount, (int, float)) or \
+                not 0.0 < discount < 1.0:
+            raise ValueError(f"value_discount: got {discount!r}, expected a number in (0, 1)")
+        self.state_dim, self.discount, self.seed = int(state_dim), float(discount), int(seed)
+        self.hidden_sizes = tuple(int(h) for h in hidden_sizes)
+        # one network per output, each stopped early on its own held-out loss: the
+        # cost-to-go (a few hazard entries) overfits far sooner than the reward-to-go
+        self.nets = nn.ModuleList(DynamicsNet(self.state_dim, 1, self.hidden_sizes, "relu")
+                                  for _ in range(2))
+        self.input_scaler = Standardizer(self.state_dim)
+        self.target_scaler = Standardizer(2)
+        g = torch.Generator().manual_seed(self.seed)
+        for net in self.nets:
+            net.reset_parameters("default", g)
+
+    def settings(self) -> dict:
+        """What rebuilds an empty value of this shape (saved next to its weights)."""
+        return {"state_dim": self.state_dim, "discount": self.discount,
+                "hidden_sizes": list(self.hidden_sizes), "seed": self.seed}
+
+    @torch.no_grad()
+    def forward(self, states: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Raw states ``[..., S]`` -> (V_r, V_c), each ``[...]`` (the planner's terminal)."""
+        x = self.input_scaler.transform(states)
+        out = self.target_scaler.inverse(torch.cat([net(x) for net in self.nets], dim=-1))
+        return out[..., 0], out[..., 1]
+
+    def targets(self, rewards, costs, next_states, episodes, bootstrap: bool = True) -> np.ndarray:
+        """The Monte Carlo targets ``[T, 2]``, each episode's tail bootstrapped with the
+        current estimate of its last next state (or 0 with ``bootstrap=False``)."""
+        if not bootstrap:
+            return np.stack([discounted_to_go(rewards, episodes, self.discount),
+                             discounted_to_go(costs, episodes, self.discount)], axis=1)
+        with torch.no_grad():
+            tail_r, tail_c = self(torch.as_tensor(next_states, dtype=torch.float32,
+                                                  device=self.input_scaler.mean.device))
+        return np.stack([
+            discounted_to_go(rewards, episodes, self.discount, tail_r.cpu().numpy()),
+            discounted_to_go(costs, episodes, self.discount, tail_c.cpu().numpy())], axis=1)
+
+    def fit(self, states, rewards, costs, next_states, episodes, *, epochs: int = 20,
+            rounds: int = 1, batch_size: int = 256, lr: float = 1e-3,
+            weight_decay: float = 1e-4, test_fraction: float = 0.2) -> dict:
+        """Fit on whole episodes (rows in time order), holding out ``test_fraction`` of
+        the episodes; returns the held-out R^2 of each output and the row counts.
+
+        A few dozen episodes of one policy are little data for a value, and a network
+        trained long on them learns the episodes by heart (measured on Goal1: held-out
+        R^2 falls from 0.6 after 5 epochs to below 0 after 90). So each round keeps the
+        weights of its epoch with the lowest held-out loss (early stopping).
+
+        An episode cut off by the time limit leaves its last rows' sums short. The last
+        1 / (1 - gamma) rows of each episode are therefore left out of training and test
+        in round 1, whose targets have a tail of 0; each further round (``rounds`` > 1)
+        recomputes every target with the tail the value now predicts and trains on all
+        rows. On Goal1 one round scored as well as three.
+        """
+        from course_lib.models.data import split_by_episode
+        from course_lib.models.training import train_epoch
+
+        check_positive("epochs", epochs, integer=True)
+        check_positive("rounds", rounds, integer=True)
+        states = np.asarray(states, np.float32)
+        next_states = np.asarray(next_states, np.float32)
+        if states.ndim != 2 or states.shape[1] != self.state_dim or \
+                next_states.shape != states.shape:
+            raise ValueError(f"states, next_states: got shapes {states.shape} and "
+                             f"{next_states.shape}, expected [T, {self.state_dim}] each")
+        episodes = np.asarray(episodes)
+        if len(np.unique(episodes)) < 2:
+            raise ValueError("episodes: got one episode, expected at least 2 (some are held "
+                             "out to measure the fit)")
+        train_all, test_all = split_by_episode(episodes, test_fraction, self.seed)
+        ends = np.r_[episodes[1:] != episodes[:-1], True]
+        left = np.zeros(len(episodes), np.int64)  # rows after this one in its episode
+        for t in range(len(episodes) - 2, -1, -1):
+            left[t] = 0 if ends[t] else left[t + 1] + 1
+        full = left >= int(np.ceil(1.0 / (1.0 - self.discount) - 1e-9))  # sums not cut short
+        train_idx, test_idx = train_all[full[train_all]], test_all[full[test_all]]
+        device = self.input_scaler.mean.device
+        self.input_scaler.fit(states[train_idx])
+        x = self.input_scaler.transform(torch.from_numpy(states).to(device))
+        gen = torch.Generator().manual_seed(self.seed * 7919 + 1)
+        optimizers = [torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
+                      for net in self.nets]
+        for r in range(rounds):
+            y = self.targets(rewards, costs, next_states, episodes,
+                             bootstrap=r > 0).astype(np.float32)
+            if r == 0:  # the scale is fixed by round 1, so later rounds continue smoothly
+                self.target_scaler.fit(y[train_idx])
+            else:  # bootstrapped tails: every row's target is whole now
+                train_idx, test_idx = train_all, test_all
+            z = self.target_scaler.transform(torch.from_numpy(y).to(device))
+            x_train, x_test = x[train_idx], x[test_idx]
+            for col, (net, optimizer) in enumerate(zip(self.nets, optimizers, strict=True)):
+                y_train, y_test = z[train_idx, col:col + 1], z[test_idx, col:col + 1]
+                best, best_state = np.inf, None
+                for _ in range(epochs):
+                    train_epoch(net, optimizer, x_train, y_train, batch_size, gen)
+                    with torch.no_grad():
+                        loss = float((net(x_test) - y_test).square().mean())
+                    if loss < best:
+                        best = loss
+                        best_state = {k: v.clone() for k, v in net.state_dict().items()}
+                net.load_state_dict(best_state)
+        self.nets.eval()
+        y = self.targets(rewards, costs, next_states, episodes, bootstrap=rounds > 1)
+        with torch.no_grad():
+            pred = torch.stack(self(torch.from_numpy(states[test_idx]).to(device)), dim=1)
+        pred = pred.cpu().numpy().astype(np.float64)
+        truth = y[test_idx]
+        spread = truth.var(axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):  # a cost-free test split: NaN
+            r2 = np.where(spread > 1e-9, 1.0 - ((pred - truth) ** 2).mean(axis=0) / spread,
+                          np.nan)
+        return {"n_train": int(len(train_idx)), "n_test": int(len(test_idx)),
+                "r2_reward": float(r2[0]), "r2_cost": float(r2[1]),
+                "mean_reward_to_go": float(y[:, 0].mean()),
+                "mean_cost_to_go": float(y[:, 1].mean())}
+
+
+__all__ = ["ValueFunction", "discounted_to_go"]
