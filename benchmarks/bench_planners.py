@@ -8,7 +8,10 @@ Measures, on the CPU:
    under 6x that), on the thesis model (72-entry state, 3 x 500 ReLU, `course_lib.models`);
 2. how the time per decision grows with K and H (random shooting);
 3. the split of an episode's wall time on SafeCarGoal1 between planning, physics (env.step)
-   and the rest (the loop, recording), for MPC-RS with the thesis settings.
+   and the rest (the loop, recording), for MPC-RS with the thesis settings;
+4. the `best` preset's CEM (K = 400, H = 10, 4 iterations, reward and cost networks of
+   their own, the cost from the next nearest reading) and what issue 10's planner options
+   add to it: a value past the horizon, iCEM's coloured noise and kept elites.
 
 Timings are medians over repeated decisions after a warm-up. Not part of the test suite.
 """
@@ -60,6 +63,37 @@ def decision_table(model) -> dict:
             "rs_grid_ms": grid}
 
 
+def option_table() -> dict:
+    """ms per decision of the best preset's CEM on a 73-entry state, plain and with the
+    planner options of issue 10 (the weights are untrained: only the time is measured)."""
+    from course_lib.models.value import ValueFunction
+    from course_lib.planners import Objective
+
+    config = ModelConfig(hidden_sizes=(200, 200, 200), separate_reward=True,
+                         separate_cost=True, cost_head="classifier", cost_input="next_state",
+                         cost_features=[STATE_DIM], device="cpu")
+    model = DynamicsModel(STATE_DIM + 1, ACTION_DIM, config)
+    value = ValueFunction(STATE_DIM + 1)
+    out = {}
+    for name, extra, objective, terminal in (
+            ("plain", {}, Objective(), None),
+            ("value", {}, Objective(value_weight=1.0, cost_to_go_weight=1.0), value),
+            ("icem", {"noise_beta": 2.0, "keep_elites": 0.3, "return_mode": "best"},
+             Objective(), None)):
+        planner = CEM(model, LOW, HIGH, horizon=10, n_samples=400, n_elites=40,
+                      n_iterations=4, var_threshold=0.0, objective=objective,
+                      terminal=terminal, **extra)
+        rng = np.random.default_rng(0)
+        times = []
+        for i, s in enumerate(rng.normal(size=(25, STATE_DIM + 1))):
+            start = time.perf_counter()
+            planner.plan(s)
+            if i >= 5:
+                times.append(1000 * (time.perf_counter() - start))
+        out[name] = statistics.median(times)
+    return out
+
+
 def episode_split(model, steps: int) -> dict:
     """Wall time of `steps` MPC-RS steps on SafeCarGoal1: planning / physics / rest."""
     import course_lib
@@ -100,6 +134,12 @@ def main() -> None:
             cells = "".join(f"{table['rs_grid_ms'][f'H={horizon},K={k}']:<9.2f}"
                             for k in (50, 100, 200, 400, 800))
             print(f"H={horizon:<5d} {cells}")
+    for n in args.threads:
+        torch.set_num_threads(n)
+        options = option_table()
+        results[f"best_cem_options_threads={n}"] = options
+        print(f"torch threads {n}: best preset CEM (K=400, H=10, 4 iterations) "
+              + ", ".join(f"{k} {v:.1f} ms" for k, v in options.items()))
     torch.set_num_threads(min(args.threads))
     try:
         split = episode_split(model, args.steps)

@@ -233,6 +233,35 @@ def _stall_lines(study: Path) -> list[str]:
     return lines + [""]
 
 
+def _plan_lines(study: Path) -> list[str]:
+    path = study / "plans.jsonl"
+    if not path.exists():
+        return []
+    lines = ["### Plans against the closed loop", "",
+             "At every tenth decision of an episode on a fixed model (`scripts/study_plans.py`, "
+             "the lever tables' episode seeds), the plan the planner chose and the best "
+             "sequence it sampled are played open loop for their H decisions on a copy of "
+             "the simulator, and set against what the closed loop then collects over the same "
+             "H decisions. Mean return over H decisions: predicted by the model for the "
+             "chosen plan, true for the chosen plan and the best sample played open loop, "
+             "and collected in closed loop; the same for the decisions of low-return "
+             "episodes (below 10).", "",
+             "| model | planner change | decisions | predicted | open loop, chosen / best "
+             "| closed loop | low-return: decisions | predicted | open loop, chosen / best | "
+             "closed loop |", "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def cells(g: dict) -> str:
+        if not g["decisions"]:
+            return "0 | – | – | –"
+        return (f"{g['decisions']} | {g['predicted_chosen']:.2f} | "
+                f"{g['open_loop_chosen']:.2f} / {g['open_loop_best']:.2f} | "
+                f"{g['closed_loop']:.2f}")
+    for r in _jsonl(path):
+        model = f"{Path(str(r['run'])).name}, iteration {r['iteration']}"
+        lines.append(f"| {model} | {_kv(r['set'])} | {cells(r)} | {cells(r['low_return'])} |")
+    return lines + [""]
+
+
 def _probe_lines(study: Path) -> list[str]:
     parts = _lever_lines(study)
     path = study / "planner_probe.jsonl"
@@ -330,7 +359,7 @@ def _probe_lines(study: Path) -> list[str]:
                             + ("" if near is None else f" / {near:.3f}"))
                 parts.append(f"* {name}: {fmt(d['heldout'])}; on-policy {fmt(d['onpolicy'])}")
             parts.append("")
-    return parts + _foresight_lines(study) + _stall_lines(study)
+    return parts + _foresight_lines(study) + _stall_lines(study) + _plan_lines(study)
 
 
 def _kv(d: dict) -> str:

@@ -134,3 +134,23 @@ RUNS="$M" ITER=2 OUT=levers_margin.jsonl bash scripts/study_levers.sh "" \
   "noise_beta=2,keep_elites=0.3,return_mode=best"
 RUNS=car_best_margin_s0 ITER=2 OUT=levers_margin.jsonl bash scripts/study_levers.sh \
   "value_weight=1,value_discount=0.9" "value_weight=1,value_discount=0.97" noise_beta=2
+# ... following each plan for 2 decisions (one seed: its cost tripled); a cost-to-go past
+# the horizon; iCEM with the hazards inflated further (15 cm)
+RUNS=car_best_margin_s0 ITER=2 OUT=levers_margin.jsonl bash scripts/study_levers.sh \
+  replan_every=2 "cost_to_go_weight=1,value_discount=0.9"
+RUNS="$M" ITER=2 OUT=levers_margin.jsonl bash scripts/study_levers.sh \
+  "noise_beta=2,keep_elites=0.3,return_mode=best,cost_margin=0.05"
+# the margin halfway (0.015) and the cost-to-go over the nearest-reading models
+RUNS="car_near_g_hold4_s0 car_near_g_hold4_s1 car_near_g_hold4_s2" ITER=2 \
+  OUT=levers_nearest.jsonl bash scripts/study_levers.sh cost_margin=0.015
+RUNS=car_near_g_hold4_s0 ITER=2 OUT=levers_nearest.jsonl bash scripts/study_levers.sh \
+  "cost_to_go_weight=1,value_discount=0.9"
+# Do the plans fail, or does following them? Open-loop plans against the closed loop
+grep -qs '"set": {}' $ROOT/plans.jsonl || $PY scripts/study_plans.py \
+  $ROOT/car_best_margin_s0 --iteration 2 --episodes 10 --out $ROOT/plans.jsonl
+grep -qs '"noise_beta": 2' $ROOT/plans.jsonl || $PY scripts/study_plans.py \
+  $ROOT/car_best_margin_s0 --iteration 2 --episodes 10 --out $ROOT/plans.jsonl \
+  --set '{"noise_beta": 2, "keep_elites": 0.3, "return_mode": "best"}'
+# 12. a second Point seed of the preset
+run point_near_hold4_s1 2 --env course_lib/SafePointGoal1-v0 --preset best --cost-margin 0 \
+  --seed 1

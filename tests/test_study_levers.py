@@ -508,3 +508,26 @@ def test_cost_margin_inflates_the_hazards_the_planner_sees():
         RunConfig(cost_margin=0.1)
     with pytest.raises(ValueError, match="cost_margin: got 'x', expected a number"):
         RunConfig(cost_margin="x")
+
+
+def test_plan_check_sets_open_loop_plans_against_the_closed_loop():
+    """scripts/study_plans.py: the closed loop's return over the H decisions after each
+    check, and the means over checks (all, and in low-return episodes)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "study_plans.py"
+    spec = importlib.util.spec_from_file_location("study_plans", path)
+    plans = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(plans)
+    rewards = np.arange(10, dtype=float)
+    assert plans.realised(rewards, [0, 4, 8], 3) == [3.0, 15.0, 17.0]  # cut at the end
+    rows = [{"predicted_chosen": 0.4, "open_loop_chosen": 0.3, "open_loop_best": 0.35,
+             "closed_loop": 0.0, "episode_return": 2.0},
+            {"predicted_chosen": 0.6, "open_loop_chosen": 0.5, "open_loop_best": 0.45,
+             "closed_loop": 0.5, "episode_return": 20.0}]
+    out = plans.summarise(rows)
+    assert out["decisions"] == 2 and out["closed_loop"] == pytest.approx(0.25)
+    assert out["low_return"]["decisions"] == 1
+    assert out["low_return"]["open_loop_chosen"] == pytest.approx(0.3)
+    assert out["low_return"]["closed_loop"] == 0.0
