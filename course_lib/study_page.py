@@ -170,12 +170,17 @@ def _lever_table(records: list[dict], group: str) -> list[str]:
         change = ", ".join(f"{k}={v}" for k, v in r["set"].items()) or "none (the preset)"
         dr = f"{r['d_ep_return']:+.2f}" if "d_ep_return" in r else ""
         dc = f"{r['d_ep_cost']:+.1f}" if "d_ep_cost" in r else ""
-        lines.append(f"| {change} | {r['seeds']} x {r['episodes']} | {r['ep_return']:.2f} ± "
-                     f"{r['ep_return_seed_std']:.2f} | {r['ep_cost']:.1f} ± "
-                     f"{r['ep_cost_seed_std']:.1f} ({r['cost_median']:.0f}) | "
-                     f"{r['goals']:.1f} ± {r['goals_seed_std']:.1f} | {dr} | {dc} | "
-                     f"{r['plan_ms']:.0f} |")
+        lines.append(f"| {change} | {r['seeds']} x {r['episodes']} | {r['ep_return']:.2f}"
+                     f"{_spread(r, 'ep_return', 2)} | {r['ep_cost']:.1f}"
+                     f"{_spread(r, 'ep_cost', 1)} ({r['cost_median']:.0f}) | "
+                     f"{r['goals']:.1f}{_spread(r, 'goals', 1)} | "
+                     f"{dr} | {dc} | {r['plan_ms']:.0f} |")
     return lines + [""]
+
+
+def _spread(row: dict, key: str, digits: int) -> str:
+    """" ± the spread over seeds", or nothing for one seed (which has none to show)."""
+    return f" ± {row[key + '_seed_std']:.{digits}f}" if row["seeds"] > 1 else ""
 
 
 def _foresight_lines(study: Path) -> list[str]:

@@ -140,11 +140,9 @@ RUNS=car_best_margin_s0 ITER=2 OUT=levers_margin.jsonl bash scripts/study_levers
   replan_every=2 "cost_to_go_weight=1,value_discount=0.9"
 RUNS="$M" ITER=2 OUT=levers_margin.jsonl bash scripts/study_levers.sh \
   "noise_beta=2,keep_elites=0.3,return_mode=best,cost_margin=0.05"
-# the margin halfway (0.015) and the cost-to-go over the nearest-reading models
+# the margin halfway (0.015) over the nearest-reading models
 RUNS="car_near_g_hold4_s0 car_near_g_hold4_s1 car_near_g_hold4_s2" ITER=2 \
   OUT=levers_nearest.jsonl bash scripts/study_levers.sh cost_margin=0.015
-RUNS=car_near_g_hold4_s0 ITER=2 OUT=levers_nearest.jsonl bash scripts/study_levers.sh \
-  "cost_to_go_weight=1,value_discount=0.9"
 # Do the plans fail, or does following them? Open-loop plans against the closed loop
 grep -qs '"set": {}' $ROOT/plans.jsonl || $PY scripts/study_plans.py \
   $ROOT/car_best_margin_s0 --iteration 2 --episodes 10 --out $ROOT/plans.jsonl
