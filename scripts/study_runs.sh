@@ -116,7 +116,7 @@ run point_near_hold4_s0 2 --env course_lib/SafePointGoal1-v0 --preset best --cos
   --seed 0
 # ... on the lever table's episode seeds (planner_probe skips what it has already)
 $PY scripts/planner_probe.py $ROOT/car_best_margin_s0 --iteration 2 --episodes 10 \
-  --out $ROOT/planner_probe.jsonl --set ""
+  --out $ROOT/planner_probe.jsonl --set "" --set return_mode=best
 $PY scripts/planner_probe.py $ROOT/point_near_hold4_s0 --iteration 2 --episodes 10 \
   --out $ROOT/planner_probe.jsonl --set "" --set cost_margin=0.03
 # Where the return goes: the MPC episodes of iteration 2, near a hazard or not
