@@ -143,6 +143,9 @@ RUNS="$M" ITER=2 OUT=levers_margin.jsonl bash scripts/study_levers.sh \
 # the margin halfway (0.015) over the nearest-reading models
 RUNS="car_near_g_hold4_s0 car_near_g_hold4_s1 car_near_g_hold4_s2" ITER=2 \
   OUT=levers_nearest.jsonl bash scripts/study_levers.sh cost_margin=0.015
+# A value from two rounds (50 MPC episodes) on the nearest-reading seed-0 model
+$PY scripts/planner_probe.py $ROOT/car_near_g_hold4_s0 --iteration 3 --episodes 10 \
+  --out $ROOT/planner_probe.jsonl --set "" --set "value_weight=1,value_discount=0.9"
 # Do the plans fail, or does following them? Open-loop plans against the closed loop
 grep -qs '"set": {}' $ROOT/plans.jsonl || $PY scripts/study_plans.py \
   $ROOT/car_best_margin_s0 --iteration 2 --episodes 10 --out $ROOT/plans.jsonl
