@@ -34,29 +34,13 @@ def parse(text: str) -> dict:
     return out
 
 
-def episodes_of(folder, iteration: int):
-    """The transitions a run had collected when it fitted ``iteration`` (random + MPC)."""
-    from course_lib.models import ReplayBuffer
-
-    buffer = None
-    for it in folder.iterations_started():
-        if it > iteration:
-            break
-        for phase in ("random", "mpc"):
-            for i in range(folder.count(it, phase)):
-                _, arrays = folder.load_episode(it, phase, i)
-                if buffer is None:
-                    buffer = ReplayBuffer(arrays["states"].shape[1], arrays["actions"].shape[1])
-                buffer.add_episode(**arrays, iteration=it)
-    return buffer.arrays()
-
-
 def main() -> None:
     from course_lib.models import DynamicsModel
     from course_lib.mpc.agent import run_episode
     from course_lib.mpc.loop import (
         episode_seed,
         fit_value,
+        folder_buffer,
         make_agent,
         make_env,
         make_shield,
@@ -95,8 +79,9 @@ def main() -> None:
                 model.value is None or model.value.discount != cfg.value_discount):
             # a run trained without a value (or another discount): fit one on its MPC
             # episodes up to this iteration, as the loop would have
-            model.value, scores = fit_value(episodes_of(folder, iteration), model.state_dim,
-                                            cfg.value_discount,
+            data = folder_buffer(folder, model.state_dim, model.action_dim,
+                                 through=iteration).arrays()
+            model.value, scores = fit_value(data, model.state_dim, cfg.value_discount,
                                             seed=base.seed * 1000 + iteration)
             print("value fit:", scores, flush=True)
         env = make_env(cfg)

@@ -82,6 +82,24 @@ def make_agent(config: RunConfig, model, action_space) -> MPCAgent:
     return MPCAgent(planner, action_space, replan_every=config.replan_every)
 
 
+def folder_buffer(folder: RunFolder, state_dim: int, action_dim: int,
+                  capacity: int = 2_000_000, through: int | None = None):
+    """A `ReplayBuffer` of a run folder's committed random and MPC episodes (the data of
+    every fit), of iterations up to ``through`` (all by default), each row tagged with
+    its iteration."""
+    from course_lib.models import ReplayBuffer
+
+    buffer = ReplayBuffer(state_dim, action_dim, capacity=capacity)
+    for it in folder.iterations_started():
+        if through is not None and it > through:
+            break
+        for phase in ("random", "mpc"):
+            for i in range(folder.count(it, phase)):
+                _, arrays = folder.load_episode(it, phase, i)
+                buffer.add_episode(**arrays, iteration=it)
+    return buffer
+
+
 def fit_value(data, state_dim: int, discount: float, seed: int = 0, device="cpu"):
     """The value past the horizon (`ValueFunction`) on the MPC episodes of ``data``
     (`Transitions`; rows of iteration >= 2), and its held-out scores; ``(None, None)``
@@ -153,16 +171,9 @@ class _Session:
     def _buffer(self):
         """The replay buffer, rebuilt once from the committed episode files."""
         if self.buffer is None:
-            from course_lib.models import ReplayBuffer
-
-            obs_dim = self.env.observation_space.shape[0]
-            act_dim = self.env.action_space.shape[0]
-            self.buffer = ReplayBuffer(obs_dim, act_dim, capacity=self.config.buffer_capacity)
-            for it in self.folder.iterations_started():
-                for phase in ("random", "mpc"):
-                    for i in range(self.folder.count(it, phase)):
-                        _, arrays = self.folder.load_episode(it, phase, i)
-                        self.buffer.add_episode(**arrays, iteration=it)
+            self.buffer = folder_buffer(self.folder, self.env.observation_space.shape[0],
+                                        self.env.action_space.shape[0],
+                                        capacity=self.config.buffer_capacity)
         return self.buffer
 
     def _model_at(self, iteration: int):
@@ -410,5 +421,5 @@ def _write(line: str, log) -> None:
     tqdm.write(line)
 
 
-__all__ = ["RunResult", "episode_seed", "evaluate", "fit_value", "make_agent", "make_env", "make_model",
+__all__ = ["RunResult", "episode_seed", "evaluate", "fit_value", "folder_buffer", "make_agent", "make_env", "make_model",
            "make_shield", "shielded", "summarize", "train"]
