@@ -13,9 +13,10 @@ It stops after ``n_iterations`` or once the largest variance falls below
 start), because the rest of the previous plan is still a good guess for the next one.
 
 Two options from iCEM (Pinneri et al. 2020) answer a failure issue 10 measured on Goal1:
-the car dithers in place although every elite plan would carry it towards the goal. The
-elites split between ways round (reverse, or turn and drive), their mean is a plan that
-does neither, and each decision executes the first action of another compromise.
+the car dithers in place although the plans it chooses, played out, would carry it
+towards the goal. Consecutive decisions follow different plans; when the elites go
+different ways their mean goes neither, and each decision executes the first action of
+another compromise.
 
 * ``keep_elites`` (a fraction of ``n_elites``): that many of the best sequences survive
   into the next CEM iteration's samples, and those of a decision's last iteration,
@@ -37,6 +38,11 @@ from course_lib.protocols import BatchedModel
 
 SAMPLING = ("truncated", "clipped")
 RETURN_MODES = ("mean", "best")
+
+
+def _step_on(sequences: torch.Tensor) -> torch.Tensor:
+    """Sequences ``[N, H, A]`` one decision on: drop the first action, hold the last."""
+    return torch.cat([sequences[:, 1:], sequences[:, -1:]], dim=1)
 
 
 class CEM(Planner):
@@ -95,9 +101,9 @@ class CEM(Planner):
         """A decision passed on the stored plan: shift the warm start (and the kept
         elites) one step, holding the last action."""
         if self._previous is not None:
-            self._previous = torch.cat([self._previous[1:], self._previous[-1:]])
+            self._previous = _step_on(self._previous[None])[0]
         if self._kept is not None:
-            self._kept = torch.cat([self._kept[:, 1:], self._kept[:, -1:]], dim=1)
+            self._kept = _step_on(self._kept)
 
     def initial_distribution(self) -> tuple[torch.Tensor, torch.Tensor]:
         """mu and sigma ``[H, A]`` to start a decision: the shifted previous mean if there is
@@ -157,7 +163,7 @@ class CEM(Planner):
         bests = []                                   # (sequence, J_r, J_c) per iteration
         kept = None
         if self.n_keep and self._kept is not None:   # last decision's best, one step on
-            kept = torch.cat([self._kept[:, 1:], self._kept[:, -1:]], dim=1)
+            kept = _step_on(self._kept)
         for _ in range(self.n_iterations):
             if kept is None:
                 sequences = self.sample(mean, var.sqrt())                   # [K, H, A]
