@@ -82,10 +82,11 @@ def main() -> None:
         obs, _ = env.reset(seed=seed)
         agent.reset(seed=seed)
         rewards, checks = [], []
+        info = None
         for t in range(10_000):
             action = agent.act(obs)
+            just_planned = agent.last_info is not info  # a new plan, not a stored action
             info = agent.last_info
-            just_planned = len(agent._queue) == agent.replan_every - 1
             if t % args.every == 0 and just_planned:
                 best = int(np.argmax(info.scores))
                 predicted = float(agent.planner.evaluate(

@@ -103,9 +103,8 @@ class ValueFunction(nn.Module):
         if not bootstrap:
             return np.stack([discounted_to_go(rewards, episodes, self.discount),
                              discounted_to_go(costs, episodes, self.discount)], axis=1)
-        with torch.no_grad():
-            tail_r, tail_c = self(torch.as_tensor(next_states, dtype=torch.float32,
-                                                  device=self.input_scaler.mean.device))
+        tail_r, tail_c = self(torch.as_tensor(next_states, dtype=torch.float32,
+                                              device=self.input_scaler.mean.device))
         return np.stack([
             discounted_to_go(rewards, episodes, self.discount, tail_r.cpu().numpy()),
             discounted_to_go(costs, episodes, self.discount, tail_c.cpu().numpy())], axis=1)
@@ -177,8 +176,7 @@ class ValueFunction(nn.Module):
                 net.load_state_dict(best_state)
         self.nets.eval()
         y = self.targets(rewards, costs, next_states, episodes, bootstrap=rounds > 1)
-        with torch.no_grad():
-            pred = torch.stack(self(torch.from_numpy(states[test_idx]).to(device)), dim=1)
+        pred = torch.stack(self(torch.from_numpy(states[test_idx]).to(device)), dim=1)
         pred = pred.cpu().numpy().astype(np.float64)
         truth = y[test_idx]
         spread = truth.var(axis=0)

@@ -421,5 +421,5 @@ def _write(line: str, log) -> None:
     tqdm.write(line)
 
 
-__all__ = ["RunResult", "episode_seed", "evaluate", "fit_value", "folder_buffer", "make_agent", "make_env", "make_model",
-           "make_shield", "shielded", "summarize", "train"]
+__all__ = ["RunResult", "episode_seed", "evaluate", "fit_value", "folder_buffer", "make_agent",
+           "make_env", "make_model", "make_shield", "shielded", "summarize", "train"]
