@@ -44,6 +44,9 @@ def test_every_command_has_help(command, capsys):
     (["train", "--env", "nowhere"], "--env"),
     (["train", "--elites", "200", "--planner", "cem"], "elites"),
     (["train", "--resume"], "no run"),
+    (["train", "--at", "1"], "--at"),
+    (["train", "--fork", "/no/such/run"], "no run"),
+    (["train", "--fork", "/no/such/run", "--resume"], "--fork"),
     (["evaluate", "/no/such/run"], "no run"),
     (["compare", "/no/such/run"], "progress.csv"),
     (["demo", "--seed", "x"], "--seed"),
@@ -121,3 +124,17 @@ def test_a_killed_run_resumes_from_its_folder_with_nothing_lost_or_duplicated(tm
     assert final == expected                      # nothing lost, nothing twice
     assert len({(r[0], r[1]) for r in final}) == len(final)
     assert not list(run.rglob(".*.tmp"))
+
+
+def test_train_fork_continues_a_run_with_changed_settings(tmp_path, capsys):
+    assert main(["train", *TINY, "--out", str(tmp_path / "src")]) == 0
+    assert main(["train", "--fork", str(tmp_path / "src"), "--at", "1", "--out",
+                 str(tmp_path / "new"), "--iterations", "2", "--episodes-per-iteration", "1",
+                 "--horizon", "3", "--no-progress", "--quiet"]) == 0
+    rows = read_progress(tmp_path / "new")
+    assert [r["phase"] for r in rows] == ["random", "random", "eval", "mpc", "eval"]
+    source = read_progress(tmp_path / "src")
+    assert [r["ep_return"] for r in rows[:3]] == [r["ep_return"] for r in source]
+    assert main(["train", "--fork", str(tmp_path / "src"), "--out", str(tmp_path / "x"),
+                 "--env", PM]) == 2
+    assert "--env" in capsys.readouterr().err

@@ -20,6 +20,7 @@ from course_lib.mpc import (
     RandomAgent,
     RunFolder,
     evaluate,
+    fork,
     make_config,
     read_progress,
     run_episode,
@@ -165,3 +166,54 @@ def test_a_run_folder_in_use_is_refused_and_a_stale_lock_taken_over(tmp_path):
     with run_lock(tmp_path):
         assert (tmp_path / ".lock").read_text() == str(os.getpid())
     assert not (tmp_path / ".lock").exists()
+
+
+def test_a_fork_without_changes_continues_as_the_run_itself_would(tmp_path):
+    reference = train(_tiny(iterations=3), out=tmp_path / "reference").rows
+    train(_tiny(iterations=1), out=tmp_path / "source")
+    fork(tmp_path / "source", tmp_path / "fork", 1, iterations=3)
+    rows = train(out=tmp_path / "fork", resume=True).rows
+    assert _core(rows) == _core(reference)
+    record = json.loads((tmp_path / "fork" / "fork.json").read_text())
+    assert record == {"source": str(tmp_path / "source"), "iteration": 1,
+                      "changes": {"iterations": 3}}
+
+
+def test_a_fork_shares_the_iterations_before_it_and_changes_the_later_ones(tmp_path):
+    source = train(_tiny(iterations=2), out=tmp_path / "source").rows
+    fork(tmp_path / "source", tmp_path / "fork", 1, horizon=2, samples=5)
+    rows = train(out=tmp_path / "fork", resume=True).rows
+    before = [r for r in source if r["iteration"] == 1]
+    assert _core([r for r in rows if r["iteration"] == 1]) == _core(before)
+    later = [r for r in rows if r["iteration"] == 2]
+    assert len(later) == 3 and _core(later) != _core([r for r in source if r["iteration"] == 2])
+    assert RunFolder(tmp_path / "fork").config().horizon == 2
+    assert RunFolder(tmp_path / "source").config().horizon == 4     # the source is untouched
+    assert _core(read_progress(tmp_path / "source")) == _core(source)
+
+
+def test_a_fork_that_plans_with_a_value_fits_one_on_the_copied_mpc_episodes(tmp_path):
+    from course_lib.models import DynamicsModel
+
+    train(_tiny(iterations=2), out=tmp_path / "source")
+    assert DynamicsModel.load(RunFolder(tmp_path / "source").checkpoint_path(2)).value is None
+    fork(tmp_path / "source", tmp_path / "fork", value_weight=1.0, value_discount=0.9)
+    folder = RunFolder(tmp_path / "fork")
+    assert DynamicsModel.load(folder.checkpoint_path(2)).value is not None
+    assert (folder.path / "curves" / "value_002.json").exists()
+    assert DynamicsModel.load(folder.checkpoint_path(1)).value is None
+
+
+def test_a_fork_refuses_what_would_not_match_the_copied_data(tmp_path):
+    train(_tiny(iterations=1), out=tmp_path / "source")
+    with pytest.raises(ValueError, match="seed"):
+        fork(tmp_path / "source", tmp_path / "a", seed=3)
+    with pytest.raises(ValueError, match="hidden_sizes"):
+        fork(tmp_path / "source", tmp_path / "b", hidden_sizes=(8,))
+    with pytest.raises(ValueError, match="horizn"):
+        fork(tmp_path / "source", tmp_path / "c", horizn=3)
+    with pytest.raises(ValueError, match=r"iteration: got 2.*\[1\]"):
+        fork(tmp_path / "source", tmp_path / "d", 2)
+    with pytest.raises(FileExistsError):
+        fork(tmp_path / "source", tmp_path / "source", 1)
+    assert not any((tmp_path / name).exists() for name in "abcd")

@@ -5,6 +5,8 @@
     python -m course_lib train --env course_lib/SafeCarGoal1-v0 --preset fast --planner rs \\
         --seed 0 --out runs/car-rs                      # any RunConfig value: --horizon 8 ...
     python -m course_lib train --out runs/car-rs --resume   # after Ctrl-C or a kill
+    python -m course_lib train --fork runs/car-rs --at 2 --out runs/car-rs-h10 --horizon 10 \
+        --iterations 4                                  # the same run from iteration 2 on
     python -m course_lib evaluate runs/car-rs --episodes 10
     python -m course_lib compare runs/car-rs runs/car-cem --out compare.png
     python -m course_lib demo                           # point mass, about a minute
@@ -91,6 +93,9 @@ def _check_env(env_id: str) -> None:
 def cmd_train(args) -> int:
     from course_lib.mpc.loop import train
 
+    if args.resume and args.fork is not None:
+        raise ValueError("--resume: continues a run as it is; --fork starts a changed copy; "
+                         "give one of them")
     if args.resume:
         if args.out is None:
             raise ValueError("--resume: needs --out RUN, the folder of the run to continue")
@@ -108,6 +113,24 @@ def cmd_train(args) -> int:
             overrides["verbose"] = False
         train(out=args.out, resume=True, **overrides)
         return 0
+    if args.fork is not None:
+        from course_lib.mpc.loop import fork
+
+        if args.out is None:
+            raise ValueError("--fork: needs --out NEW, the folder of the new run")
+        if args.env is not None:
+            raise ValueError("--fork: the fork keeps the env of its source; drop --env")
+        overrides = {f.name: _convert(f.name, getattr(args, f.name)) for f in _option_fields()
+                     if getattr(args, f.name) is not None}
+        at = None if args.at is None else _int("--at", args.at, 1)
+        fork(args.fork, args.out, at, **overrides)
+        quiet = {"progress": False} if args.no_progress else {}
+        if args.quiet:
+            quiet["verbose"] = False
+        train(out=args.out, resume=True, **quiet)
+        return 0
+    if args.at is not None:
+        raise ValueError("--at: only with --fork SOURCE")
     config, _ = _config_from_args(args)
     _check_env(config.env_id)
     out = args.out or f"runs/{config.env_id.split('/')[-1]}-{config.planner}-s{config.seed}"
@@ -201,6 +224,11 @@ def register(subparsers) -> None:
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out (after Ctrl-C or a kill); --iterations "
                         "may extend it")
+    p.add_argument("--fork", default=None, metavar="SOURCE",
+                   help="start --out as a copy of run SOURCE up to iteration --at, then go "
+                        "on with the options given here changed (a paired comparison)")
+    p.add_argument("--at", default=None, metavar="N",
+                   help="with --fork: the iteration to fork after (default: the latest)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--quiet", action="store_true", help="no line per episode")
     group = p.add_argument_group("run settings (override the preset)")

@@ -7,6 +7,7 @@
     result = train(config, out="runs/pm-cem")        # writes the run folder, returns rows
     result.summary["ep_return_mean"], result.summary["ep_cost_mean"]
     train(out="runs/pm-cem", resume=True)            # after Ctrl-C or a kill: nothing lost
+    fork("runs/pm-cem", "runs/pm-cem-h8", 1, horizon=8)  # iteration 1 shared, then H = 8
     evaluate("runs/pm-cem", episodes=10)
 
 `MPCAgent` is the receding-horizon controller, `run_episode` drives any 6-tuple CMDP env,
@@ -19,6 +20,7 @@ from course_lib.mpc.config import PRESETS, RunConfig, make_config
 from course_lib.mpc.loop import (
     RunResult,
     evaluate,
+    fork,
     make_agent,
     make_env,
     make_model,
@@ -28,5 +30,5 @@ from course_lib.mpc.loop import (
 from course_lib.mpc.runfolder import COLUMNS, RunFolder, read_progress
 
 __all__ = ["COLUMNS", "PRESETS", "ActionRepeat", "Episode", "MPCAgent", "RandomAgent",
-           "RunConfig", "RunFolder", "RunResult", "evaluate", "make_agent", "make_config",
+           "RunConfig", "RunFolder", "RunResult", "evaluate", "fork", "make_agent", "make_config",
            "make_env", "make_model", "read_progress", "run_episode", "summarize", "train"]

@@ -14,6 +14,7 @@ same rows as one that was never interrupted.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -324,6 +325,95 @@ def train(config: RunConfig | None = None, out="runs/run", *, resume: bool = Fal
             return _Session(folder, config, log).run()
     finally:
         torch.set_num_threads(before)
+
+
+# RunConfig fields a fork may not change: they shape the data already collected or the
+# networks in the copied checkpoints (the episode seeds come from ``seed``).
+FORK_FIXED = ("env_id", "env_kwargs", "seed", "action_repeat", "obs_nearest",
+              "max_episode_steps", "random_episodes", "random_hold", "hidden_sizes",
+              "activation", "separate_reward", "separate_cost", "cost_head", "cost_input",
+              "cost_features", "cost_rotations", "cost_lookahead", "ensemble_size",
+              "replay_buffer", "buffer_capacity")
+
+
+def fork(source, out, iteration: int | None = None, **overrides) -> Path:
+    """A new run folder ``out`` that continues ``source`` from the end of ``iteration``
+    (default: its latest checkpoint) with some settings changed, for a paired comparison:
+    both runs share the data and models up to there, so what differs after it is the change.
+
+    Iterations 1..``iteration`` (episodes, fits, checkpoints) are copied as they are;
+    ``train(out=out, resume=True)`` then runs iterations ``iteration + 1 ..
+    config.iterations`` under the new settings. ``overrides`` may change anything but
+    `FORK_FIXED`. When the new settings plan with a value past the horizon and the copied
+    checkpoint has none, one is fitted on the copied MPC episodes, as the loop would have
+    after that iteration's fit. ``out/fork.json`` records the source, the iteration and
+    the changes. A fork with no changes continues exactly as resuming ``source`` would."""
+    import shutil
+
+    from course_lib.models import DynamicsModel
+
+    src = RunFolder.open(source)
+    config = src.config()
+    unknown = sorted(set(overrides) - set(config.to_dict()))
+    if unknown:
+        raise ValueError(f"fork: {unknown} are not RunConfig settings")
+    bad = sorted(set(overrides) & set(FORK_FIXED))
+    if bad:
+        raise ValueError(f"fork: cannot change {bad}: they shape the data and the models "
+                         f"the fork copies; changeable are the loop's later rounds, the fits "
+                         f"and the planner")
+    if iteration is None:
+        latest = src.latest_checkpoint()
+        if latest is None:
+            raise ValueError(f"fork: {src.path} has no checkpoint yet (no iteration is done)")
+        iteration = latest[0]
+    if (isinstance(iteration, bool) or not isinstance(iteration, int) or iteration < 1
+            or not src.checkpoint_path(iteration).exists()):
+        done = sorted(int(p.stem[5:]) for p in (src.path / "checkpoints").glob("iter_*.pt"))
+        raise ValueError(f"iteration: got {iteration!r}, expected one of the iterations "
+                         f"{src.path} has a checkpoint of: {done}")
+    if "iterations" not in overrides:
+        overrides["iterations"] = max(config.iterations, iteration)
+    new = config.replace(**overrides)
+    out = Path(out)
+    if out.exists() and any(out.iterdir()):
+        raise FileExistsError(f"{out}: not empty; a fork needs a new --out")
+    # built under a temporary name and renamed into place: a kill leaves no half fork
+    tmp = out.parent / f".{out.name}.fork-tmp"
+    shutil.rmtree(tmp, ignore_errors=True)
+    folder = RunFolder.create(tmp, new)
+    for it in src.iterations_started():
+        if it > iteration:
+            break
+        shutil.copytree(src.path / "episodes" / f"iter_{it:03d}",
+                        folder.path / "episodes" / f"iter_{it:03d}")
+    (folder.path / "checkpoints").mkdir(exist_ok=True)
+    (folder.path / "curves").mkdir(exist_ok=True)
+    for it in range(1, iteration + 1):
+        shutil.copy2(src.checkpoint_path(it), folder.checkpoint_path(it))
+        for name in (f"fit_{it:03d}.json", f"value_{it:03d}.json"):
+            if (src.path / "curves" / name).exists():
+                shutil.copy2(src.path / "curves" / name, folder.path / "curves" / name)
+    if new.value_weight > 0 or new.cost_to_go_weight > 0:
+        model = DynamicsModel.load(folder.checkpoint_path(iteration), device=new.device)
+        if model.value is None:
+            buffer = folder_buffer(folder, model.state_dim, model.action_dim,
+                                   capacity=new.buffer_capacity)
+            model.value, scores = fit_value(buffer.arrays(), model.state_dim,
+                                            new.value_discount,
+                                            seed=new.seed * 1000 + iteration,
+                                            device=model.device)
+            if scores is not None:
+                model.save(folder.checkpoint_path(iteration))
+                atomic_write_json(folder.path / "curves" / f"value_{iteration:03d}.json",
+                                  scores)
+    folder.write_progress(folder.rows())
+    atomic_write_json(folder.path / "fork.json",
+                      {"source": str(src.path), "iteration": iteration,
+                       "changes": {k: v for k, v in new.to_dict().items()
+                                   if v != config.to_dict().get(k)}})
+    os.replace(tmp, out)
+    return out
 
 
 def evaluate(run, episodes: int | None = None, iteration: int | None = None,
