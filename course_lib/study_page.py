@@ -82,9 +82,17 @@ def _closed_loop_table(runs: list[Path]) -> list[str]:
              "cost | goals |", "|---|---|---|---|---|---|---|---|"]
     for run in runs:
         cfg = json.loads((run / "config.json").read_text())
-        for i, row in enumerate(closed_loop_rows(run)):
-            label = f"{run.name}" if i == 0 else ""
-            text = settings(cfg) if i == 0 else ""
+        start, label0, text0 = 0, run.name, settings(cfg)
+        if (run / "fork.json").exists():  # only what follows the fork; the rest is the source's
+            record = json.loads((run / "fork.json").read_text())
+            start = record["iteration"]
+            label0 = (f"{run.name}: `{Path(record['source']).name}` after iteration {start}, "
+                      "then")
+            changes = {k: v for k, v in record["changes"].items() if k != "iterations"}
+            text0 = _kv(changes) if changes else "unchanged (more rounds)"
+        for i, row in enumerate(r for r in closed_loop_rows(run) if r["iteration"] > start):
+            label = label0 if i == 0 else ""
+            text = text0 if i == 0 else ""
             lines.append(f"| {label} | {text} | {row['iteration']} | {row['env_steps']:,} | "
                          f"{row['episodes']} | {_fmt(row)} |")
         final = run / "evaluation.json"
@@ -382,7 +390,8 @@ def _is_best(config: dict) -> bool:
 
 
 def _target_line(runs: list[Path]) -> list[str]:
-    best = [r for r in runs if _is_best(json.loads((r / "config.json").read_text()))]
+    best = [r for r in runs if _is_best(json.loads((r / "config.json").read_text()))
+            and not (r / "fork.json").exists()]  # a fork is a paired probe, not a new run
     if not best:
         return []
     lines, per_env = [], {}

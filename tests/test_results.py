@@ -8,7 +8,7 @@ import course_lib
 from course_lib.baselines import TRPOConfig, train_trpo
 from course_lib.models import collect_random
 from course_lib.mpc.config import make_config
-from course_lib.mpc.loop import train
+from course_lib.mpc.loop import fork, train
 from course_lib.mpc.runfolder import atomic_write_json
 from course_lib.results import final_eval, lr_sweep, results_table, steps_to_reach
 from course_lib.results_page import build_page, collect, page_commands
@@ -69,6 +69,8 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     quiet = lambda line: None  # noqa: E731
     cfg = make_config("best", mode="ci", env_id="course_lib/PointMass-v0", threads=1)
     train(cfg, study / "pm_best_s0", log=quiet)
+    fork(study / "pm_best_s0", study / "pm_best_h3_s0", 1, horizon=3)
+    train(out=study / "pm_best_h3_s0", resume=True, log=quiet)
     (study / "planner_probe.jsonl").write_text(json.dumps(
         {"run": "runs/x", "iteration": 2, "set": {"cost_penalty": 10}, "episodes": [{}, {}],
          "ep_return_mean": 1.5,
@@ -109,6 +111,10 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     rows = closed_loop_rows(docs / "runs" / "study" / "pm_best_s0")
     assert [r["iteration"] for r in rows] == [1, 2]
     assert "| pm_best_s0 |" in text and "separate_cost=True" in text
+    # a fork shows only its own iterations, with what it changed
+    fork_rows = [ln for ln in text.splitlines() if ln.startswith("| pm_best_h3_s0")]
+    assert len(fork_rows) == 1 and "`pm_best_s0` after iteration 1" in fork_rows[0]
+    assert "| horizon=3 | 2 |" in fork_rows[0]
     assert "| x, iteration 2 | cost_penalty=10 | 2 | 1.50 | 2.0 | 0.5 |" in text
     assert "A lesson." in text
     assert "| own net | 0.75 / 0.80 | 0.05 / 0.02 | 0.02 / 0.09 |  |" in text
