@@ -25,6 +25,17 @@ run() {  # name, iterations, then train options; a finished run with fewer is ex
       >> "$ROOT/$name.log" 2>&1
   fi
 }
+forked() {  # name, source, iteration to fork after, iterations, then the changed options
+  local name=$1 src=$2 at=$3 iters=$4; shift 4
+  if [ "$(done_at "$ROOT/$name/summary.json")" -ge "$iters" ]; then return; fi
+  if [ -f "$ROOT/$name/config.json" ]; then
+    $PY -m course_lib train --resume --out "$ROOT/$name" --iterations "$iters" --no-progress \
+      >> "$ROOT/$name.log" 2>&1
+  else
+    $PY -m course_lib train --fork "$ROOT/$src" --at "$at" --out "$ROOT/$name" \
+      --iterations "$iters" --no-progress "$@" >> "$ROOT/$name.log" 2>&1
+  fi
+}
 mkdir -p "$ROOT"
 # The shared-network probe of issue 7 (docs/runs/probe_ar4_cem_clf_s0) is the baseline.
 AR4="--env $CAR --preset fast --action-repeat 4 --planner cem --horizon 10 --samples 400 \
@@ -155,3 +166,13 @@ grep -qs '"noise_beta": 2' $ROOT/plans.jsonl || $PY scripts/study_plans.py \
 # 12. a second Point seed of the preset
 run point_near_hold4_s1 2 --env course_lib/SafePointGoal1-v0 --preset best --cost-margin 0 \
   --seed 1
+# 13. Paired forks (train --fork): the same data and models up to a round, then a change.
+# a third Point seed of the preset
+run point_near_hold4_s2 2 --env course_lib/SafePointGoal1-v0 --preset best --cost-margin 0 \
+  --seed 2
+# more aggregation rounds of the preset (within the target's 200,000 env steps)
+forked car_margin_agg_s0 car_best_margin_s0 2 4
+# a value past the horizon in closed loop, instead of the margin, on the nearest-reading
+# runs: fitted after each round on the MPC episodes so far; the unchanged forks are the
+# pairs (seed 0's is the source itself, which went on to iteration 3)
+forked car_near_value_s0 car_near_g_hold4_s0 2 3 --value-weight 1 --value-discount 0.9
