@@ -124,3 +124,54 @@ def test_replan_every_follows_one_plan_for_n_decisions():
         RunConfig(replan_every=0)
     with pytest.raises(ValueError, match="replan_every: got 6, expected at most horizon = 5"):
         RunConfig(replan_every=6, horizon=5)
+
+
+class Obstacle:
+    """(x, y): x goes on by 0.1 a step whatever the action, y moves by 0.1 a; a cost
+    while 0.3 <= x <= 0.5 and |y| < 0.1, an obstacle straight ahead with a way round on
+    either side; a small reward for staying near y = 0. Elites split between the two
+    ways round, and their mean goes through the middle."""
+
+    state_dim, action_dim, n_members = 2, 1, 1
+    device = torch.device("cpu")
+
+    def predict(self, states, actions):
+        x = states[..., 0] + 0.1
+        y = states[..., 1] + 0.1 * actions[..., 0].clamp(-1, 1)
+        inside = (x >= 0.3 - 1e-6) & (x <= 0.5 + 1e-6) & (y.abs() < 0.1)
+        return Prediction(torch.stack([x, y], -1), -0.01 * y.abs(), inside.float())
+
+
+def test_checked_return_mode_never_executes_a_mean_the_model_scores_worse():
+    state = np.zeros(2)
+    mean_costs, checked = [], []
+    for seed in range(6):
+        kwargs = dict(horizon=5, n_samples=60, n_elites=12, n_iterations=3, seed=seed)
+        plain = CEM(Obstacle(), [-1.0], [1.0], **kwargs)
+        _, info = plain.plan(state)
+        mean_costs.append(float(plain.evaluate(state, torch.as_tensor(info.chosen[None]))[1][0]))
+        safe = CEM(Obstacle(), [-1.0], [1.0], return_mode="checked", **kwargs)
+        _, info = safe.plan(state)
+        best = int(np.argmax(info.scores))
+        score = float(safe.evaluate(state, torch.as_tensor(info.chosen[None]))[2][0])
+        checked.append((float(info.chosen_cost), score, float(info.scores[best])))
+    # measured: the mean runs into the obstacle on 5 of 6 seeds; checked never does
+    assert sum(c > 0 for c in mean_costs) >= 4, mean_costs
+    assert all(c == 0 and score >= best - 1e-6 for c, score, best in checked), checked
+
+
+def test_checked_return_mode_keeps_the_mean_when_no_sample_beats_it():
+    class Flat(Obstacle):  # every plan scores 0: nothing beats the mean
+        def predict(self, states, actions):
+            out = super().predict(states, actions)
+            return Prediction(out.next_states, out.rewards * 0, out.costs * 0)
+
+    kwargs = dict(horizon=5, n_samples=40, n_elites=8, n_iterations=3, seed=1)
+    _, plain = CEM(Flat(), [-1.0], [1.0], **kwargs).plan(np.zeros(2))
+    _, checked = CEM(Flat(), [-1.0], [1.0], return_mode="checked", **kwargs).plan(np.zeros(2))
+    assert np.array_equal(plain.chosen, checked.chosen)
+    from course_lib.mpc import RunConfig
+
+    assert RunConfig(return_mode="checked").return_mode == "checked"
+    with pytest.raises(ValueError, match="return_mode: got 'top', expected mean, best, checked"):
+        RunConfig(return_mode="top")

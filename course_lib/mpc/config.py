@@ -86,7 +86,8 @@ class RunConfig:
     alpha: float = 0.1                # CEM smoothing
     init_std: float | None = None
     var_threshold: float = 0.01
-    return_mode: str | None = None    # "mean" or "best"; None: the planner's default
+    return_mode: str | None = None    # "mean", "best" or "checked" (the mean unless a
+                                      # sample scores better); None: the planner's default
     keep_elites: float = 0.0          # CEM: share of the elites kept for the next iteration
                                       # and, shifted, the next decision (iCEM; 0 = none)
     noise_beta: float = 0.0           # CEM: coloured sampling noise 1/f^beta (0 = white)
@@ -176,9 +177,9 @@ class RunConfig:
         if self.cost_margin and self.cost_input != "next_state":
             raise ValueError(f"cost_margin: got {self.cost_margin!r}, but it needs "
                              f"cost_input='next_state'; got cost_input={self.cost_input!r}")
-        if self.return_mode not in (None, "mean", "best"):
-            raise ValueError(f"return_mode: got {self.return_mode!r}, expected mean, best "
-                             "or None")
+        if self.return_mode not in (None, "mean", "best", "checked"):
+            raise ValueError(f"return_mode: got {self.return_mode!r}, expected mean, best, "
+                             "checked or None")
         # The objective and the model check their own values; build them once to fail early.
         Objective(rule=self.objective, discount=self.discount, cost_penalty=self.cost_penalty,
                   cost_threshold=self.cost_threshold, disagreement=self.disagreement_penalty,

@@ -37,7 +37,7 @@ from course_lib.planners.base import CEMStep, PlanInfo, Planner, check_int
 from course_lib.protocols import BatchedModel
 
 SAMPLING = ("truncated", "clipped")
-RETURN_MODES = ("mean", "best")
+RETURN_MODES = ("mean", "best", "checked")
 
 
 def _step_on(sequences: torch.Tensor) -> torch.Tensor:
@@ -51,7 +51,11 @@ class CEM(Planner):
     ``n_elites`` of the K samples refit the distribution; ``alpha`` in [0, 1) is the
     smoothing weight of the old distribution; ``init_std`` (default a quarter of the
     action range) is sigma at the start of every decision; ``return_mode`` is ``"mean"``
-    (first action of the final mean) or ``"best"`` (of the best sample seen).
+    (first action of the final mean), ``"best"`` (of the best sample seen) or
+    ``"checked"``: the final mean, scored by the model like any sample, unless the best
+    sample ranks above it. The mean of elites that pass an obstacle on both sides goes
+    through it; "checked" then takes the best sample instead of a plan the model itself
+    scores worse (issue 10's study).
     """
 
     name = "cem"
@@ -191,6 +195,14 @@ class CEM(Planner):
         top = int(self.objective.rank(best_returns, best_costs)[0])
         if self.return_mode == "best":
             chosen, chosen_return, chosen_cost = bests[top]
+        elif self.return_mode == "checked":
+            m_return, m_cost, _, _ = self.evaluate(state, mean[None])
+            pair_r = torch.stack([m_return[0], bests[top][1]])
+            pair_c = torch.stack([m_cost[0], bests[top][2]])
+            if int(self.objective.rank(pair_r, pair_c)[0]) == 0:   # ties keep the mean
+                chosen, chosen_return, chosen_cost = mean, m_return[0], m_cost[0]
+            else:
+                chosen, chosen_return, chosen_cost = bests[top]
         else:
             chosen, chosen_return, chosen_cost = mean, np.nan, np.nan
         self._previous = chosen.clone()
