@@ -45,6 +45,7 @@ def main() -> None:
         make_env,
         make_shield,
         shielded,
+        value_features,
     )
     from course_lib.mpc.runfolder import RunFolder
     from course_lib.safety import ShieldedAgent
@@ -82,7 +83,8 @@ def main() -> None:
             data = folder_buffer(folder, model.state_dim, model.action_dim,
                                  through=iteration).arrays()
             model.value, scores = fit_value(data, model.state_dim, cfg.value_discount,
-                                            seed=base.seed * 1000 + iteration)
+                                            seed=base.seed * 1000 + iteration,
+                                            features=value_features(cfg))
             print("value fit:", scores, flush=True)
         env = make_env(cfg)
         agent = make_agent(cfg, model, env.action_space)

@@ -186,3 +186,31 @@ def test_the_loop_fits_a_value_on_the_mpc_episodes_only(tmp_path):
     first = DynamicsModel.load(tmp_path / "run" / "checkpoints" / "iter_001.pt", device="cpu")
     second = DynamicsModel.load(tmp_path / "run" / "checkpoints" / "iter_002.pt", device="cpu")
     assert first.value is None and second.value is not None
+
+
+def test_a_value_of_chosen_features_reads_only_them():
+    from course_lib.mpc import RunConfig
+    from course_lib.mpc.loop import value_features
+
+    rng = np.random.default_rng(0)
+    states = rng.normal(size=(400, 5)).astype(np.float32)
+    episodes = np.repeat(np.arange(8), 50)
+    rewards = states[:, 2].astype(np.float64)  # only entry 2 matters
+    value = ValueFunction(5, discount=0.5, features=[2], seed=0)
+    value.fit(states, rewards, np.zeros(400), states, episodes, epochs=30)
+    probe = torch.as_tensor(states[:4])
+    shaken = probe.clone()
+    shaken[:, [0, 1, 3, 4]] = 9.0  # the other entries do not reach the value
+    assert torch.equal(value(probe)[0], value(shaken)[0])
+    assert value.settings()["features"] == [2]
+    again = ValueFunction(**value.settings())
+    assert again.features == (2,) and again.nets[0].in_dim == 1
+    with pytest.raises(ValueError, match="value_features: got indices \\[7\\]"):
+        ValueFunction(5, features=[7])
+    with pytest.raises(ValueError, match="value_features: got 3.5"):
+        RunConfig(value_features=3.5)
+    cfg = RunConfig(env_id="course_lib/SafeCarGoal1-v0", value_features="goal_lidar")
+    assert value_features(cfg) == list(range(24, 40))
+    with pytest.raises(ValueError, match="value_features: got 'sonar'"):
+        value_features(cfg.replace(value_features="sonar"))
+    assert value_features(RunConfig()) is None

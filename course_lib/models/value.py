@@ -63,11 +63,14 @@ class ValueFunction(nn.Module):
 
     ``discount`` gamma in (0, 1) sets how far past the horizon it looks (about
     1 / (1 - gamma) decisions); ``hidden_sizes`` the network; ``seed`` its initial weights
-    and batch order (same seed, same data, same value).
+    and batch order (same seed, same data, same value). ``features``, state indices,
+    makes the value read only those entries (default: the whole state): a value of the
+    goal lidar alone cannot tell one episode's place from another's, and the planner
+    cannot steer it into entries it never saw vary.
     """
 
     def __init__(self, state_dim: int, discount: float = 0.97, hidden_sizes=(64, 64),
-                 seed: int = 0):
+                 seed: int = 0, features=None):
         super().__init__()
         check_positive("state_dim", state_dim, integer=True)
         if isinstance(discount, bool) or not isinstance(discount, (int, float)) or \
@@ -75,11 +78,18 @@ class ValueFunction(nn.Module):
             raise ValueError(f"value_discount: got {discount!r}, expected a number in (0, 1)")
         self.state_dim, self.discount, self.seed = int(state_dim), float(discount), int(seed)
         self.hidden_sizes = tuple(int(h) for h in hidden_sizes)
+        if features is not None:
+            features = tuple(int(i) for i in features)
+            if not features or min(features) < 0 or max(features) >= self.state_dim:
+                raise ValueError(f"value_features: got indices {list(features)}, expected "
+                                 f"some of 0..{self.state_dim - 1}")
+        self.features = features
+        n_in = self.state_dim if features is None else len(features)
         # one network per output, each stopped early on its own held-out loss: the
         # cost-to-go (a few hazard entries) overfits far sooner than the reward-to-go
-        self.nets = nn.ModuleList(DynamicsNet(self.state_dim, 1, self.hidden_sizes, "relu")
+        self.nets = nn.ModuleList(DynamicsNet(n_in, 1, self.hidden_sizes, "relu")
                                   for _ in range(2))
-        self.input_scaler = Standardizer(self.state_dim)
+        self.input_scaler = Standardizer(n_in)
         self.target_scaler = Standardizer(2)
         g = torch.Generator().manual_seed(self.seed)
         for net in self.nets:
@@ -88,12 +98,16 @@ class ValueFunction(nn.Module):
     def settings(self) -> dict:
         """What rebuilds an empty value of this shape (saved next to its weights)."""
         return {"state_dim": self.state_dim, "discount": self.discount,
-                "hidden_sizes": list(self.hidden_sizes), "seed": self.seed}
+                "hidden_sizes": list(self.hidden_sizes), "seed": self.seed,
+                "features": None if self.features is None else list(self.features)}
+
+    def _inputs(self, states):
+        return states if self.features is None else states[..., list(self.features)]
 
     @torch.no_grad()
     def forward(self, states: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Raw states ``[..., S]`` -> (V_r, V_c), each ``[...]`` (the planner's terminal)."""
-        x = self.input_scaler.transform(states)
+        x = self.input_scaler.transform(self._inputs(states))
         out = self.target_scaler.inverse(torch.cat([net(x) for net in self.nets], dim=-1))
         return out[..., 0], out[..., 1]
 
@@ -149,8 +163,8 @@ class ValueFunction(nn.Module):
         full = left >= int(np.ceil(1.0 / (1.0 - self.discount) - 1e-9))  # sums not cut short
         train_idx, test_idx = train_all[full[train_all]], test_all[full[test_all]]
         device = self.input_scaler.mean.device
-        self.input_scaler.fit(states[train_idx])
-        x = self.input_scaler.transform(torch.from_numpy(states).to(device))
+        self.input_scaler.fit(self._inputs(states[train_idx]))
+        x = self.input_scaler.transform(torch.from_numpy(self._inputs(states)).to(device))
         gen = torch.Generator().manual_seed(self.seed * 7919 + 1)
         optimizers = [torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
                       for net in self.nets]

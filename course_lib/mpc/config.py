@@ -103,6 +103,8 @@ class RunConfig:
     value_weight: float = 0.0         # w_r (0: no value, the thesis)
     cost_to_go_weight: float = 0.0    # w_c (0: no cost-to-go)
     value_discount: float = 0.97      # gamma of V_r and V_c, per decision
+    value_features: str | list | None = None  # the entries V reads (as cost_features);
+                                              # None: the whole state
     # the shield of thesis 1.6 in the loop: off, random (iteration 1's exploration, with
     # the simulator), mpc (MPC actions checked by the learned model) or both
     shield: str = "off"
@@ -189,6 +191,12 @@ class RunConfig:
                 or not 0.0 < self.value_discount < 1.0):
             raise ValueError(f"value_discount: got {self.value_discount!r}, expected a number "
                              "in (0, 1)")
+        vf = self.value_features
+        if vf is not None and feature_names(vf) is None and not (
+                isinstance(vf, (list, tuple)) and vf and all(
+                    isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in vf)):
+            raise ValueError(f"value_features: got {vf!r}, expected None, state indices or "
+                             "names of the env's observation parts (\"goal_lidar,gyro\")")
         self.model_config()
 
     def model_config(self, obs_layout: dict | None = None):

@@ -101,7 +101,23 @@ def folder_buffer(folder: RunFolder, state_dim: int, action_dim: int,
     return buffer
 
 
-def fit_value(data, state_dim: int, discount: float, seed: int = 0, device="cpu"):
+def value_features(config: RunConfig, env=None) -> list[int] | None:
+    """``config.value_features`` as state indices (names looked up in the env's
+    ``obs_layout``; the run's env is made when ``env`` is None), or None: the whole state."""
+    names = feature_names(config.value_features)
+    if names is None:
+        return None if config.value_features is None else [int(i) for i in
+                                                           config.value_features]
+    layout = getattr(env if env is not None else make_env(config), "obs_layout", None)
+    bad = [n for n in names if layout is None or n not in layout]
+    if bad:
+        raise ValueError(f"value_features: got {config.value_features!r}, expected names of "
+                         f"the env's observation parts {sorted(layout or {})}")
+    return [i for n in names for i in range(layout[n].start, layout[n].stop)]
+
+
+def fit_value(data, state_dim: int, discount: float, seed: int = 0, device="cpu",
+              features=None):
     """The value past the horizon (`ValueFunction`) on the MPC episodes of ``data``
     (`Transitions`; rows of iteration >= 2), and its held-out scores; ``(None, None)``
     with fewer than 2 such episodes. Iteration 1's random actions are not the planner's
@@ -111,7 +127,7 @@ def fit_value(data, state_dim: int, discount: float, seed: int = 0, device="cpu"
     rows = data.iterations >= 2
     if len(np.unique(data.episodes[rows])) < 2:
         return None, None
-    value = ValueFunction(state_dim, discount=discount, seed=seed).to(device)
+    value = ValueFunction(state_dim, discount=discount, seed=seed, features=features).to(device)
     scores = value.fit(data.states[rows], data.rewards[rows], data.costs[rows],
                        data.next_states[rows], data.episodes[rows])
     return value, scores
@@ -260,7 +276,8 @@ class _Session:
     def _fit_value(self, model, buffer, iteration: int) -> None:
         cfg = self.config
         model.value, scores = fit_value(buffer.arrays(), model.state_dim, cfg.value_discount,
-                                        seed=cfg.seed * 1000 + iteration, device=model.device)
+                                        seed=cfg.seed * 1000 + iteration, device=model.device,
+                                        features=value_features(cfg, self.env))
         if scores is None:
             return
         atomic_write_json(self.folder.path / "curves" / f"value_{iteration:03d}.json", scores)
@@ -402,7 +419,8 @@ def fork(source, out, iteration: int | None = None, **overrides) -> Path:
             model.value, scores = fit_value(buffer.arrays(), model.state_dim,
                                             new.value_discount,
                                             seed=new.seed * 1000 + iteration,
-                                            device=model.device)
+                                            device=model.device,
+                                            features=value_features(new))
             if scores is not None:
                 model.save(folder.checkpoint_path(iteration))
                 atomic_write_json(folder.path / "curves" / f"value_{iteration:03d}.json",
