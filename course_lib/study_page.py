@@ -226,18 +226,21 @@ def _stall_lines(study: Path) -> list[str]:
              f"with return below {r0['low']:.0f} and the others: how many, their mean "
              "return and cost, the share of decisions spent close to a hazard (nearest "
              f"reading above {r0['near']:.2f}, within "
-             f"{3.0 * (1.0 - r0['near']):.2f} m of its centre) and the mean speed (m/s); "
-             "last, the correlation over all episodes between return and that share.", "",
+             f"{3.0 * (1.0 - r0['near']):.2f} m of its centre), the mean speed (m/s) and "
+             "the share of decisions with the goal behind the car (more than 90 degrees off "
+             "its heading, from the brightest goal-lidar bin); last, the correlation over "
+             "all episodes between return and the share close to a hazard.", "",
              "| run (iteration) | low-return episodes | their return / cost | their share "
-             "close / speed | other episodes | their return / cost | their share close / "
-             "speed | correlation |",
+             "close / speed / goal behind | other episodes | their return / cost | their "
+             "share close / speed / goal behind | correlation |",
              "|---|---|---|---|---|---|---|---|"]
 
     def cells(g: dict) -> str:
         if not g["episodes"]:
             return "0 | – | –"
+        away = "" if g.get("share_away") is None else f" / {g['share_away']:.2f}"
         return (f"{g['episodes']} | {g['return']:.1f} / {g['cost']:.1f} | "
-                f"{g['share_near']:.2f} / {g['speed']:.2f}")
+                f"{g['share_near']:.2f} / {g['speed']:.2f}{away}")
     for r in records:
         corr = r.get("corr_return_share_near")
         lines.append(f"| {r['run']} ({r['iteration']}) | {cells(r['low_return'])} | "

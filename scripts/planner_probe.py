@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import time
 from pathlib import Path
 
@@ -23,9 +24,10 @@ import torch
 
 
 def parse(text: str) -> dict:
-    """``"k=v,k=v"`` -> a dict; values are JSON where they parse (numbers, true), else text."""
+    """``"k=v,k=v"`` -> a dict; values are JSON where they parse (numbers, true, a list
+    like ["a","b"], whose commas do not split), else text."""
     out = {}
-    for item in text.split(","):
+    for item in re.split(r",(?![^\[]*\])", text):
         key, value = item.split("=", 1)
         try:
             out[key] = json.loads(value)

@@ -22,12 +22,24 @@ import course_lib
 from course_lib.mpc.runfolder import RunFolder
 
 
+def goal_angle(goal_lidar: np.ndarray) -> np.ndarray:
+    """The goal's bearing in degrees, 0 straight ahead, +-180 behind, from the brightest
+    goal-lidar bin (bin i spans i to i+1 sixteenths of a turn, counter-clockwise from the
+    robot's forward axis, `course_lib.envs.lidar`)."""
+    n = goal_lidar.shape[1]
+    centre = (np.argmax(goal_lidar, axis=1) + 0.5) * 360.0 / n
+    return (centre + 180.0) % 360.0 - 180.0
+
+
 def episode_stats(states: np.ndarray, rewards: np.ndarray, costs: np.ndarray, lidar: slice,
-                  speed: slice, near: float) -> dict:
+                  speed: slice, near: float, goal: slice | None = None) -> dict:
     reading = states[:, lidar].max(1)  # the nearest hazard's reading, appended or not
-    return {"return": float(rewards.sum()), "cost": float(costs.sum()),
-            "share_near": float((reading > near).mean()),
-            "speed": float(np.linalg.norm(states[:, speed], axis=1).mean())}
+    out = {"return": float(rewards.sum()), "cost": float(costs.sum()),
+           "share_near": float((reading > near).mean()),
+           "speed": float(np.linalg.norm(states[:, speed], axis=1).mean())}
+    if goal is not None:  # the goal behind the car (more than 90 degrees off its heading)
+        out["share_away"] = float((np.abs(goal_angle(states[:, goal])) > 90.0).mean())
+    return out
 
 
 def summarise(episodes: list[dict], low: float) -> dict:
@@ -37,11 +49,17 @@ def summarise(episodes: list[dict], low: float) -> dict:
         out[name] = {"episodes": len(group), **{k: float(np.mean([e[k] for e in group]))
                                                  if group else None
                                                  for k in ("return", "cost", "share_near",
-                                                           "speed")}}
+                                                           "speed", "share_away")
+                                                 if all(k in e for e in episodes)}}
     r = np.array([e["return"] for e in episodes])
     s = np.array([e["share_near"] for e in episodes])
     out["corr_return_share_near"] = (float(np.corrcoef(r, s)[0, 1])
                                      if len(r) > 2 and r.std() > 0 and s.std() > 0 else None)
+    if all("share_away" in e for e in episodes):
+        a = np.array([e["share_away"] for e in episodes])
+        out["corr_return_share_away"] = (float(np.corrcoef(r, a)[0, 1])
+                                         if len(r) > 2 and r.std() > 0 and a.std() > 0
+                                         else None)
     return out
 
 
@@ -59,6 +77,7 @@ def main() -> None:
         folder = RunFolder.open(run)
         env = course_lib.make(folder.config().env_id)
         lidar, vel = env.obs_layout["hazards_lidar"], env.obs_layout["velocimeter"]
+        goal = env.obs_layout["goal_lidar"]
         n = folder.count(args.iteration, "mpc")
         if n == 0:
             raise ValueError(f"--iteration: {run} has no MPC episodes in iteration "
@@ -67,7 +86,8 @@ def main() -> None:
         for i in range(n):
             ep = folder.load_episode(args.iteration, "mpc", i)[1]
             episodes.append(episode_stats(ep["states"], ep["rewards"], ep["costs"], lidar,
-                                          slice(vel.start, vel.start + 2), args.near))
+                                          slice(vel.start, vel.start + 2), args.near,
+                                          goal))
         line = {"run": Path(run).name, "iteration": args.iteration, "near": args.near,
                 "low": args.low, **summarise(episodes, args.low)}
         lines.append(line)

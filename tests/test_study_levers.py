@@ -462,6 +462,15 @@ def test_stall_statistics_separate_hovering_from_driving():
     assert empty["low_return"] == {"episodes": 0, "return": None, "cost": None,
                                    "share_near": None, "speed": None}
     assert empty["corr_return_share_near"] is None  # no spread, no correlation
+    # the goal's bearing from the brightest of 16 goal-lidar bins (bin 0: just left of ahead)
+    goal = np.zeros((4, 16))
+    goal[[0, 1, 2, 3], [0, 15, 8, 5]] = 1.0
+    assert np.allclose(stalls.goal_angle(goal), [11.25, -11.25, -168.75, 123.75])
+    states = np.zeros((4, 20))
+    states[:, 4:] = goal
+    e = stalls.episode_stats(states, np.zeros(4), np.zeros(4), lidar, speed, 0.85,
+                             slice(4, 20))
+    assert e["share_away"] == 0.5  # bins 8 and 5 lie behind, 0 and 15 ahead
 
 
 def test_cost_margin_inflates_the_hazards_the_planner_sees():
