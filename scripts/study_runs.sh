@@ -172,6 +172,12 @@ run point_near_hold4_s2 2 --env course_lib/SafePointGoal1-v0 --preset best --cos
   --seed 2
 # more aggregation rounds of the preset (within the target's 200,000 env steps)
 forked car_margin_agg_s0 car_best_margin_s0 2 4
+for s in 1 2; do forked car_margin_agg_s$s car_best_margin_s$s 2 3; done
+# CEM's mean checked against its best sample; a value of the goal lidar and velocity
+# alone, looking further (gamma 0.97), on the margin preset's seed-0 model
+RUNS=car_best_margin_s0 ITER=2 OUT=levers_margin.jsonl bash scripts/study_levers.sh \
+  return_mode=checked \
+  'value_weight=1,value_discount=0.97,value_features=["goal_lidar","velocimeter"]'
 # a value past the horizon in closed loop, instead of the margin, on the nearest-reading
 # runs: fitted after each round on the MPC episodes so far; the unchanged forks are the
 # pairs (seed 0's is the source itself, which went on to iteration 3)
