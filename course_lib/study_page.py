@@ -148,6 +148,9 @@ LEVER_GROUPS = {
     "levers_margin.jsonl": "the best preset's models (nearest reading, hazards inflated "
                            "by 9 cm) after one aggregation round; a value_weight row fits "
                            "the value past the horizon on the run's 25 MPC episodes first",
+    "levers_rounds.jsonl": "the best preset's models after two aggregation rounds (the "
+                           "forks `car_margin_agg_s*`): with more data, is a smaller margin "
+                           "enough?",
 }
 
 
