@@ -202,6 +202,10 @@ def test_a_fork_that_plans_with_a_value_fits_one_on_the_copied_mpc_episodes(tmp_
     assert DynamicsModel.load(folder.checkpoint_path(2)).value is not None
     assert (folder.path / "curves" / "value_002.json").exists()
     assert DynamicsModel.load(folder.checkpoint_path(1)).value is None
+    # a fork of the fork with another discount gets a value of its own
+    fork(folder.path, tmp_path / "again", value_discount=0.5)
+    value = DynamicsModel.load(RunFolder(tmp_path / "again").checkpoint_path(2)).value
+    assert value.discount == 0.5
 
 
 def test_a_fork_refuses_what_would_not_match_the_copied_data(tmp_path):

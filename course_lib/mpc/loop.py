@@ -362,8 +362,8 @@ def fork(source, out, iteration: int | None = None, **overrides) -> Path:
     ``train(out=out, resume=True)`` then runs iterations ``iteration + 1 ..
     config.iterations`` under the new settings. ``overrides`` may change anything but
     `FORK_FIXED`. When the new settings plan with a value past the horizon and the copied
-    checkpoint has none, one is fitted on the copied MPC episodes, as the loop would have
-    after that iteration's fit. ``out/fork.json`` records the source, the iteration and
+    checkpoint has none (or one of another discount or features), one is fitted on the
+    copied MPC episodes, as the loop would have after that iteration's fit. ``out/fork.json`` records the source, the iteration and
     the changes. A fork with no changes continues exactly as resuming ``source`` would."""
     import shutil
 
@@ -413,14 +413,15 @@ def fork(source, out, iteration: int | None = None, **overrides) -> Path:
                 shutil.copy2(src.path / "curves" / name, folder.path / "curves" / name)
     if new.value_weight > 0 or new.cost_to_go_weight > 0:
         model = DynamicsModel.load(folder.checkpoint_path(iteration), device=new.device)
-        if model.value is None:
+        features = value_features(new)
+        wanted = (new.value_discount, None if features is None else tuple(features))
+        if model.value is None or (model.value.discount, model.value.features) != wanted:
             buffer = folder_buffer(folder, model.state_dim, model.action_dim,
                                    capacity=new.buffer_capacity)
             model.value, scores = fit_value(buffer.arrays(), model.state_dim,
                                             new.value_discount,
                                             seed=new.seed * 1000 + iteration,
-                                            device=model.device,
-                                            features=value_features(new))
+                                            device=model.device, features=features)
             if scores is not None:
                 model.save(folder.checkpoint_path(iteration))
                 atomic_write_json(folder.path / "curves" / f"value_{iteration:03d}.json",
