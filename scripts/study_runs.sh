@@ -175,7 +175,7 @@ forked car_margin_agg_s0 car_best_margin_s0 2 4
 for s in 1 2; do forked car_margin_agg_s$s car_best_margin_s$s 2 3; done
 # ... and on their iteration-3 models, a smaller margin
 RUNS="car_margin_agg_s0 car_margin_agg_s1 car_margin_agg_s2" ITER=3 OUT=levers_rounds.jsonl \
-  bash scripts/study_levers.sh "" cost_margin=0.015
+  bash scripts/study_levers.sh "" cost_margin=0.015 cost_margin=0
 # CEM's mean checked against its best sample; a value of the goal lidar and velocity
 # alone, looking further (gamma 0.97), on the margin preset's seed-0 model
 RUNS=car_best_margin_s0 ITER=2 OUT=levers_margin.jsonl bash scripts/study_levers.sh \
