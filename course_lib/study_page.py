@@ -57,8 +57,16 @@ def closed_loop_rows(run: Path) -> list[dict]:
         ev = [r for r in rows if r["phase"] == "eval" and r["iteration"] == it]
         if len(ev) < want:
             continue
-        out.append({"iteration": it, "env_steps": int(max(r["env_steps"] for r in ev)),
-                    "episodes": len(ev), **_means(ev)})
+        row = {"iteration": it, "env_steps": int(max(r["env_steps"] for r in ev)),
+               "episodes": len(ev), **_means(ev)}
+        # the next round's MPC episodes were driven by this iteration's model too: with
+        # them, each model is measured on 35 episodes instead of 10
+        nxt = [r for r in rows if r["phase"] == "mpc" and r["iteration"] == it + 1]
+        want_mpc = json.loads((Path(run) / "config.json").read_text()).get(
+            "episodes_per_iteration", 0)
+        if nxt and len(nxt) >= want_mpc:
+            row["next_mpc"] = {"episodes": len(nxt), **_means(nxt)}
+        out.append(row)
     return out
 
 
@@ -79,7 +87,8 @@ def _fmt(row: dict) -> str:
 
 def _closed_loop_table(runs: list[Path]) -> list[str]:
     lines = ["| run | settings (beyond `fast`) | iteration | env steps | episodes | return | "
-             "cost | goals |", "|---|---|---|---|---|---|---|---|"]
+             "cost | goals | the next round's MPC episodes, same model: n, return / cost "
+             "(median) |", "|---|---|---|---|---|---|---|---|---|"]
     for run in runs:
         cfg = json.loads((run / "config.json").read_text())
         start, label0, text0 = 0, run.name, settings(cfg)
@@ -90,17 +99,23 @@ def _closed_loop_table(runs: list[Path]) -> list[str]:
                       "then")
             changes = {k: v for k, v in record["changes"].items() if k != "iterations"}
             text0 = _kv(changes) if changes else "unchanged (more rounds)"
-        for i, row in enumerate(r for r in closed_loop_rows(run) if r["iteration"] > start):
+        # a fork's first row is the shared model at the fork, whose next round is the fork's
+        for i, row in enumerate(r for r in closed_loop_rows(run) if r["iteration"] >= start):
             label = label0 if i == 0 else ""
             text = text0 if i == 0 else ""
+            if start and row["iteration"] == start:
+                text += " (this row's evaluation is the source's)"
+            nxt = row.get("next_mpc")
+            more = (f"{nxt['episodes']}: {nxt['ep_return']:.2f} / {nxt['ep_cost']:.1f} "
+                    f"({nxt['cost_median']:.0f})" if nxt else "")
             lines.append(f"| {label} | {text} | {row['iteration']} | {row['env_steps']:,} | "
-                         f"{row['episodes']} | {_fmt(row)} |")
+                         f"{row['episodes']} | {_fmt(row)} | {more} |")
         final = run / "evaluation.json"
         if final.exists():
             ev = json.loads(final.read_text())
             row = {"episodes": len(ev["episodes"]), **_means(ev["episodes"])}
             lines.append(f"| | final model, separate evaluation | {ev['iteration']} | | "
-                         f"{row['episodes']} | {_fmt(row)} |")
+                         f"{row['episodes']} | {_fmt(row)} | |")
     return lines
 
 

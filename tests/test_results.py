@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 import course_lib
@@ -112,9 +114,14 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     assert [r["iteration"] for r in rows] == [1, 2]
     assert "| pm_best_s0 |" in text and "separate_cost=True" in text
     # a fork shows only its own iterations, with what it changed
-    fork_rows = [ln for ln in text.splitlines() if ln.startswith("| pm_best_h3_s0")]
-    assert len(fork_rows) == 1 and "`pm_best_s0` after iteration 1" in fork_rows[0]
-    assert "| horizon=3 | 2 |" in fork_rows[0]
+    at = text.index("| pm_best_h3_s0")
+    fork_rows = text[at:].splitlines()[:2]
+    assert "`pm_best_s0` after iteration 1" in fork_rows[0]
+    assert "| horizon=3 (this row's evaluation is the source's) | 1 |" in fork_rows[0]
+    assert fork_rows[1].startswith("|  |  | 2 |")
+    # the next round's MPC episodes (1 in the ci preset) measure the model of the row above
+    assert rows[0]["next_mpc"]["episodes"] == 1 and "next_mpc" not in rows[1]
+    assert re.search(r"\| 1: -?\d+\.\d\d / \d+\.\d \(\d+\) \|$", fork_rows[0])
     assert "| x, iteration 2 | cost_penalty=10 | 2 | 1.50 | 2.0 | 0.5 |" in text
     assert "A lesson." in text
     assert "| own net | 0.75 / 0.80 | 0.05 / 0.02 | 0.02 / 0.09 |  |" in text
