@@ -79,7 +79,8 @@ def option_table() -> dict:
             ("plain", {}, Objective(), None),
             ("value", {}, Objective(value_weight=1.0, cost_to_go_weight=1.0), value),
             ("icem", {"noise_beta": 2.0, "keep_elites": 0.3, "return_mode": "best"},
-             Objective(), None)):
+             Objective(), None),
+            ("checked", {"return_mode": "checked"}, Objective(), None)):
         planner = CEM(model, LOW, HIGH, horizon=10, n_samples=400, n_elites=40,
                       n_iterations=4, var_threshold=0.0, objective=objective,
                       terminal=terminal, **extra)
