@@ -172,7 +172,7 @@ run point_near_hold4_s2 2 --env course_lib/SafePointGoal1-v0 --preset best --cos
   --seed 2
 # more aggregation rounds of the preset (within the target's 200,000 env steps)
 forked car_margin_agg_s0 car_best_margin_s0 2 6
-for s in 1 2; do forked car_margin_agg_s$s car_best_margin_s$s 2 3; done
+for s in 1 2; do forked car_margin_agg_s$s car_best_margin_s$s 2 4; done
 # ... and on their iteration-3 models, a smaller margin
 RUNS="car_margin_agg_s0 car_margin_agg_s1 car_margin_agg_s2" ITER=3 OUT=levers_rounds.jsonl \
   bash scripts/study_levers.sh "" cost_margin=0.015 cost_margin=0
