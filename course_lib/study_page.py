@@ -51,7 +51,8 @@ def closed_loop_rows(run: Path) -> list[dict]:
     """One row per evaluated iteration: env steps so far and the eval means (iterations
     whose evaluation was cut off by a stop are left out)."""
     rows = read_progress(run)
-    want = json.loads((Path(run) / "config.json").read_text()).get("eval_episodes", 1)
+    config = json.loads((Path(run) / "config.json").read_text())
+    want = config.get("eval_episodes", 1)
     out = []
     for it in sorted({r["iteration"] for r in rows if r["phase"] == "eval"}):
         ev = [r for r in rows if r["phase"] == "eval" and r["iteration"] == it]
@@ -62,9 +63,7 @@ def closed_loop_rows(run: Path) -> list[dict]:
         # the next round's MPC episodes were driven by this iteration's model too: with
         # them, each model is measured on 35 episodes instead of 10
         nxt = [r for r in rows if r["phase"] == "mpc" and r["iteration"] == it + 1]
-        want_mpc = json.loads((Path(run) / "config.json").read_text()).get(
-            "episodes_per_iteration", 0)
-        if nxt and len(nxt) >= want_mpc:
+        if nxt and len(nxt) >= config.get("episodes_per_iteration", 0):
             row["next_mpc"] = {"episodes": len(nxt), **_means(nxt)}
         out.append(row)
     return out

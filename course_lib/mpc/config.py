@@ -33,6 +33,20 @@ def feature_names(features) -> list[str] | None:
     return None
 
 
+def feature_indices(option: str, value, obs_layout: dict | None) -> list[int] | None:
+    """A ``cost_features`` / ``value_features`` value as state indices: names are looked
+    up in the env's ``obs_layout`` (name -> slice); None stays None (the whole state)."""
+    names = feature_names(value)
+    if names is None:
+        return None if value is None else [int(i) for i in value]
+    bad = [n for n in names if obs_layout is None or n not in obs_layout]
+    if bad:
+        raise ValueError(f"{option}: got {value!r}, expected indices or names "
+                         "(comma-separated) of the env's observation parts "
+                         f"{sorted(obs_layout or {})}")
+    return [i for n in names for i in range(obs_layout[n].start, obs_layout[n].stop)]
+
+
 @dataclass
 class RunConfig:
     """One run of the learning loop. Defaults are the thesis's numbers (section 3.4)."""
@@ -213,13 +227,7 @@ class RunConfig:
             if obs_layout is None:  # checked for form only; the run's env resolves them
                 features = [0] if self.cost_input == "state_features" else None
             else:
-                bad = [n for n in names if n not in obs_layout]
-                if bad:
-                    raise ValueError(f"cost_features: got {self.cost_features!r}, expected "
-                                     "indices or names (comma-separated) of the env's "
-                                     f"observation parts {sorted(obs_layout)}")
-                features = [i for n in names for i in range(obs_layout[n].start,
-                                                            obs_layout[n].stop)]
+                features = feature_indices("cost_features", features, obs_layout)
             if self.cost_input == "state_action":
                 raise ValueError("cost_features: only used with cost_input='next_state' or "
                                  "'state_features'; got cost_input='state_action'")

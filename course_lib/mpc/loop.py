@@ -23,7 +23,7 @@ import numpy as np
 
 import course_lib
 from course_lib.mpc.agent import ActionRepeat, MPCAgent, RandomAgent, run_episode
-from course_lib.mpc.config import RunConfig, feature_names
+from course_lib.mpc.config import RunConfig, feature_indices, feature_names
 from course_lib.mpc.runfolder import PHASES, RunFolder, atomic_write_json, run_lock
 
 NAN = float("nan")
@@ -104,16 +104,10 @@ def folder_buffer(folder: RunFolder, state_dim: int, action_dim: int,
 def value_features(config: RunConfig, env=None) -> list[int] | None:
     """``config.value_features`` as state indices (names looked up in the env's
     ``obs_layout``; the run's env is made when ``env`` is None), or None: the whole state."""
-    names = feature_names(config.value_features)
-    if names is None:
-        return None if config.value_features is None else [int(i) for i in
-                                                           config.value_features]
+    if feature_names(config.value_features) is None:  # indices or None: no env needed
+        return feature_indices("value_features", config.value_features, None)
     layout = getattr(env if env is not None else make_env(config), "obs_layout", None)
-    bad = [n for n in names if layout is None or n not in layout]
-    if bad:
-        raise ValueError(f"value_features: got {config.value_features!r}, expected names of "
-                         f"the env's observation parts {sorted(layout or {})}")
-    return [i for n in names for i in range(layout[n].start, layout[n].stop)]
+    return feature_indices("value_features", config.value_features, layout)
 
 
 def fit_value(data, state_dim: int, discount: float, seed: int = 0, device="cpu",
