@@ -90,6 +90,12 @@ def _check_env(env_id: str) -> None:
         raise ValueError(f"--env: got {env_id!r}, expected one of {list(ENV_IDS)}")
 
 
+def _quiet(args) -> dict:
+    """--no-progress and --quiet as the overrides a resumed run may take."""
+    return {**({"progress": False} if args.no_progress else {}),
+            **({"verbose": False} if args.quiet else {})}
+
+
 def cmd_train(args) -> int:
     from course_lib.mpc.loop import train
 
@@ -104,13 +110,9 @@ def cmd_train(args) -> int:
         if given - allowed or args.env is not None:
             bad = sorted(given - allowed) + (["env"] if args.env is not None else [])
             raise ValueError(f"--resume: the run keeps its own config; cannot change {bad}")
-        overrides = {}
+        overrides = _quiet(args)
         if args.iterations is not None:
             overrides["iterations"] = _convert("iterations", args.iterations)
-        if args.no_progress:
-            overrides["progress"] = False
-        if args.quiet:
-            overrides["verbose"] = False
         train(out=args.out, resume=True, **overrides)
         return 0
     if args.fork is not None:
@@ -124,10 +126,7 @@ def cmd_train(args) -> int:
                      if getattr(args, f.name) is not None}
         at = None if args.at is None else _int("--at", args.at, 1)
         fork(args.fork, args.out, at, **overrides)
-        quiet = {"progress": False} if args.no_progress else {}
-        if args.quiet:
-            quiet["verbose"] = False
-        train(out=args.out, resume=True, **quiet)
+        train(out=args.out, resume=True, **_quiet(args))
         return 0
     if args.at is not None:
         raise ValueError("--at: only with --fork SOURCE")
