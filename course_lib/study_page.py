@@ -399,9 +399,9 @@ def _kv(d: dict) -> str:
     return ", ".join(f"{k}={v}" for k, v in d.items()) or "none"
 
 
-def _is_best(config: dict) -> bool:
+def _is_best(config: dict, mode: str = "interactive") -> bool:
     """Whether a run used the ``best`` preset's settings (budgets and evaluation aside)."""
-    ref = make_config("best", mode="interactive", env_id=config.get("env_id",
+    ref = make_config("best", mode=mode, env_id=config.get("env_id",
                                                                     RunConfig.env_id)).to_dict()
     full = RunConfig.from_dict({k: v for k, v in config.items()
                                 if k in RunConfig.__dataclass_fields__}).to_dict()
@@ -409,13 +409,31 @@ def _is_best(config: dict) -> bool:
     return all(full[k] == ref[k] for k in keys) and full["env_id"] == ref["env_id"]
 
 
-def _target_line(runs: list[Path]) -> list[str]:
-    best = [r for r in runs if _is_best(json.loads((r / "config.json").read_text()))
-            and not (r / "fork.json").exists()]  # a fork is a paired probe, not a new run
+def continued_from(run: Path) -> str | None:
+    """The source's name if ``run`` is a fork that changed nothing but the number of
+    iterations (the same run continued, `course_lib.mpc.fork`), else None."""
+    path = Path(run) / "fork.json"
+    if not path.exists():
+        return None
+    record = json.loads(path.read_text())
+    changes = {k: v for k, v in record["changes"].items() if k != "iterations"}
+    return None if changes else Path(record["source"]).name
+
+
+def _target_line(runs: list[Path], targets: dict[str, float] = TARGET_RETURN,
+                 mode: str = "interactive") -> list[str]:
+    # a fork with changes is a paired probe, not a new run; one without continues its
+    # source, and then stands in for it (its rounds include the source's)
+    best = [r for r in runs if _is_best(json.loads((r / "config.json").read_text()), mode)
+            and (not (r / "fork.json").exists() or continued_from(r))]
+    continued = {continued_from(r): r.name for r in best if continued_from(r)}
+    best = [r for r in best if r.name not in continued]
     if not best:
         return []
     lines, per_env = [], {}
     for run in best:
+        name = (f"`{run.name}` (`{continued_from(run)}` continued unchanged)"
+                if continued_from(run) else f"`{run.name}`")
         cfg = json.loads((run / "config.json").read_text())
         summary = run / "summary.json"
         reached = json.loads(summary.read_text()).get("iteration", 0) if summary.exists() else 0
@@ -423,7 +441,7 @@ def _target_line(runs: list[Path]) -> list[str]:
             done = closed_loop_rows(run)
             if done:
                 r = done[-1]
-                lines.append(f"* `{run.name}`: in progress, so not counted below; at "
+                lines.append(f"* {name}: in progress, so not counted below; at "
                              f"iteration {r['iteration']} of {cfg.get('iterations')} "
                              f"({r['env_steps']:,} env steps) return {r['ep_return']:.2f}, "
                              f"cost {r['ep_cost']:.1f}, goals {r['goals']:.1f} over "
@@ -433,12 +451,12 @@ def _target_line(runs: list[Path]) -> list[str]:
         m = _means(ev)
         steps = max(r["env_steps"] for r in read_progress(run))
         env_id = json.loads((run / "config.json").read_text())["env_id"]
-        goal = TARGET_RETURN.get(env_id)
+        goal = targets.get(env_id)
         if goal is None:
             continue
         per_env.setdefault(env_id, []).append((m, steps))  # finished runs only
         met = m["ep_return"] >= goal and m["ep_cost"] <= TARGET_COST and steps <= TARGET_STEPS
-        lines.append(f"* `{run.name}` ({env_id.split('/')[-1]}): return {m['ep_return']:.2f}, "
+        lines.append(f"* {name} ({env_id.split('/')[-1]}): return {m['ep_return']:.2f}, "
                      f"cost {m['ep_cost']:.1f} (median {m['cost_median']:.0f}), goals "
                      f"{m['goals']:.1f} over {len(ev)} episodes after {steps:,} env steps. "
                      f"Target: return ≥ {goal:.0f} at cost ≤ {TARGET_COST:.0f} within "
@@ -459,13 +477,15 @@ def _target_line(runs: list[Path]) -> list[str]:
                      f"{max(st for _, st in items):,} env steps.")
     now = {env_id.split("/")[-1]: settings(make_config("best", mode="interactive",
                                                        env_id=env_id).to_dict())
-           for env_id in TARGET_RETURN}
+           for env_id in targets}
     return ["### The `best` preset against the target", "",
             "The preset as it is now, as the settings that differ from `fast`: "
             + "; ".join(f"{name}: {text}" for name, text in now.items()) + ".", "",
             "Runs with the `best` preset's settings (their budgets and evaluation counts may "
             "be smaller); the last iteration's evaluation episodes and, where run, the "
-            "separate evaluation of the final model.", "", *lines, ""]
+            "separate evaluation of the final model. A fork that changes nothing but the "
+            "number of rounds is the same run continued, and stands in for its source.", "",
+            *lines, ""]
 
 
 def study_section(study: Path, baseline_runs: list[Path] = ()) -> list[str]:

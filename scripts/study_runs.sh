@@ -172,7 +172,7 @@ run point_near_hold4_s2 2 --env course_lib/SafePointGoal1-v0 --preset best --cos
   --seed 2
 # more aggregation rounds of the preset (within the target's 200,000 env steps)
 forked car_margin_agg_s0 car_best_margin_s0 2 6
-for s in 1 2; do forked car_margin_agg_s$s car_best_margin_s$s 2 4; done
+for s in 1 2; do forked car_margin_agg_s$s car_best_margin_s$s 2 6; done
 # ... and on their iteration-3 models, a smaller margin
 RUNS="car_margin_agg_s0 car_margin_agg_s1 car_margin_agg_s2" ITER=3 OUT=levers_rounds.jsonl \
   bash scripts/study_levers.sh "" cost_margin=0.015 cost_margin=0
@@ -185,3 +185,15 @@ RUNS=car_best_margin_s0 ITER=2 OUT=levers_margin.jsonl bash scripts/study_levers
 # runs: fitted after each round on the MPC episodes so far; the unchanged forks are the
 # pairs (seed 0's is the source itself, which went on to iteration 3)
 forked car_near_value_s0 car_near_g_hold4_s0 2 3 --value-weight 1 --value-discount 0.9
+# 14. An ensemble of 5 (PETS's size; each member with its own reward and cost networks),
+# fitted on seed 0's data through iteration 3 (two rounds, 100,000 env steps), against one
+# network fitted the same way, on the same 10 episode seeds: the margin as in the preset,
+# and the members' worst-case cost in place of the margin.
+E5=$ROOT/car_margin_agg_s0
+probe ens1_margin_r2 '{}' '{}' 10 --plain --run $E5 --data-iterations 3
+probe ens5_margin_r2 '{"ensemble_size": 5}' '{}' 10 --plain --run $E5 --data-iterations 3
+probe ens5_worst_m0_r2 '{"ensemble_size": 5}' '{"worst_case": true, "cost_margin": 0.0}' 10 \
+  --plain --run $E5 --data-iterations 3
+# 15. More rounds on the Point (the runs themselves extended; their earlier rows stay)
+run point_near_hold4_s0 4
+run point_near_hold4_s1 3

@@ -73,6 +73,9 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     train(cfg, study / "pm_best_s0", log=quiet)
     fork(study / "pm_best_s0", study / "pm_best_h3_s0", 1, horizon=3)
     train(out=study / "pm_best_h3_s0", resume=True, log=quiet)
+    # a fork that changes only the number of rounds: the same run continued
+    fork(study / "pm_best_s0", study / "pm_best_more_s0", 2, iterations=3)
+    train(out=study / "pm_best_more_s0", resume=True, log=quiet)
     (study / "planner_probe.jsonl").write_text(json.dumps(
         {"run": "runs/x", "iteration": 2, "set": {"cost_penalty": 10}, "episodes": [{}, {}],
          "ep_return_mean": 1.5,
@@ -124,6 +127,18 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     assert re.search(r"\| 1: -?\d+\.\d\d / \d+\.\d \(\d+\) \|$", fork_rows[0])
     assert "| x, iteration 2 | cost_penalty=10 | 2 | 1.50 | 2.0 | 0.5 |" in text
     assert "A lesson." in text
+    # the target summary: the continued run stands in for its source, the probe fork is out
+    from course_lib.study_page import _target_line, continued_from
+    assert continued_from(study / "pm_best_more_s0") == "pm_best_s0"
+    assert continued_from(study / "pm_best_h3_s0") is None
+    assert continued_from(study / "pm_best_s0") is None
+    target = "\n".join(_target_line(sorted(p for p in study.iterdir() if p.is_dir()),
+                                    {"course_lib/PointMass-v0": -1e9}, mode="ci"))
+    assert "* `pm_best_more_s0` (`pm_best_s0` continued unchanged) (PointMass-v0): " in target
+    assert "`pm_best_s0`" not in target.replace("(`pm_best_s0` continued", "")
+    assert "pm_best_h3_s0" not in target
+    assert re.search(r"after [\d,]+ env steps\. Target: return ≥ -1000000000 at cost ≤ 5 "
+                     r"within 200,000 steps: (met|not met)\.", target)
     assert "| own net | 0.75 / 0.80 | 0.05 / 0.02 | 0.02 / 0.09 |  |" in text
     assert "| 2 | 0.900 | 0.950 | 0.25 | 0.50 |" in text
     # seed means 3 and 6 (return), 20 and 50 (cost); horizon 5: 1 and 3, 0 and 20
