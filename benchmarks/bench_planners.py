@@ -11,7 +11,8 @@ Measures, on the CPU:
    and the rest (the loop, recording), for MPC-RS with the thesis settings;
 4. the `best` preset's CEM (K = 400, H = 10, 4 iterations, reward and cost networks of
    their own, the cost from the next nearest reading) and what issue 10's planner options
-   add to it: a value past the horizon, iCEM's coloured noise and kept elites.
+   add to it: a value past the horizon, iCEM's coloured noise and kept elites, the checked
+   mean, and an ensemble of 5 members in place of the one network.
 
 Timings are medians over repeated decisions after a warm-up. Not part of the test suite.
 """
@@ -19,6 +20,7 @@ Timings are medians over repeated decisions after a warm-up. Not part of the tes
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import statistics
 import time
@@ -73,6 +75,9 @@ def option_table() -> dict:
                          separate_cost=True, cost_head="classifier", cost_input="next_state",
                          cost_features=[STATE_DIM], device="cpu")
     model = DynamicsModel(STATE_DIM + 1, ACTION_DIM, config)
+    # an ensemble of 5 (each member with its own reward and cost networks), as PETS
+    ensemble = DynamicsModel(STATE_DIM + 1, ACTION_DIM,
+                             dataclasses.replace(config, ensemble_size=5))
     value = ValueFunction(STATE_DIM + 1)
     out = {}
     for name, extra, objective, terminal in (
@@ -80,8 +85,10 @@ def option_table() -> dict:
             ("value", {}, Objective(value_weight=1.0, cost_to_go_weight=1.0), value),
             ("icem", {"noise_beta": 2.0, "keep_elites": 0.3, "return_mode": "best"},
              Objective(), None),
-            ("checked", {"return_mode": "checked"}, Objective(), None)):
-        planner = CEM(model, LOW, HIGH, horizon=10, n_samples=400, n_elites=40,
+            ("checked", {"return_mode": "checked"}, Objective(), None),
+            ("ensemble5", {}, Objective(), None)):
+        planner = CEM(ensemble if name == "ensemble5" else model, LOW, HIGH, horizon=10,
+                      n_samples=400, n_elites=40,
                       n_iterations=4, var_threshold=0.0, objective=objective,
                       terminal=terminal, **extra)
         rng = np.random.default_rng(0)
