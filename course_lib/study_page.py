@@ -322,7 +322,8 @@ def _probe_lines(study: Path) -> list[str]:
                   "the iteration named (1: its 50 random episodes), then planned with CEM as "
                   "in that run. "
                   "'next-state cost' is g(next hazard lidar) trained on its rotations; "
-                  "'as the run' keeps the run's own reward and cost networks.", "",
+                  "'as the run' keeps the run's own reward and cost networks. The rows of "
+                  "one run are played on the same episode seeds.", "",
                   "| model | data through iteration | planner change | episodes | return | "
                   "cost | goals |", "|---|---|---|---|---|---|---|"]
         for r in _jsonl(path):

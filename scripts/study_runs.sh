@@ -194,6 +194,9 @@ probe ens1_margin_r2 '{}' '{}' 10 --plain --run $E5 --data-iterations 3
 probe ens5_margin_r2 '{"ensemble_size": 5}' '{}' 10 --plain --run $E5 --data-iterations 3
 probe ens5_worst_m0_r2 '{"ensemble_size": 5}' '{"worst_case": true, "cost_margin": 0.0}' 10 \
   --plain --run $E5 --data-iterations 3
-# 15. More rounds on the Point (the runs themselves extended; their earlier rows stay)
+# ... the one network without the margin, and the worst case with half the margin
+probe ens1_m0_r2 '{}' '{"cost_margin": 0.0}' 10 --plain --run $E5 --data-iterations 3
+probe ens5_worst_r2 '{"ensemble_size": 5}' '{"worst_case": true, "cost_margin": 0.015}' 10 \
+  --plain --run $E5 --data-iterations 3
+# 15. More rounds on the Point (the run itself extended; its earlier rows stay)
 run point_near_hold4_s0 4
-run point_near_hold4_s1 3
