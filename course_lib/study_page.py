@@ -91,13 +91,12 @@ def _closed_loop_table(runs: list[Path]) -> list[str]:
     for run in runs:
         cfg = json.loads((run / "config.json").read_text())
         start, label0, text0 = 0, run.name, settings(cfg)
-        if (run / "fork.json").exists():  # only what follows the fork; the rest is the source's
-            record = json.loads((run / "fork.json").read_text())
+        record = fork_record(run)
+        if record is not None:  # only what follows the fork; the rest is the source's
             start = record["iteration"]
             label0 = (f"{run.name}: `{Path(record['source']).name}` after iteration {start}, "
                       "then")
-            changes = {k: v for k, v in record["changes"].items() if k != "iterations"}
-            text0 = _kv(changes) if changes else "unchanged (more rounds)"
+            text0 = _kv(record["changes"]) if record["changes"] else "unchanged (more rounds)"
         # a fork's first row is the shared model at the fork, whose next round is the fork's
         for i, row in enumerate(r for r in closed_loop_rows(run) if r["iteration"] >= start):
             label = label0 if i == 0 else ""
@@ -410,31 +409,39 @@ def _is_best(config: dict, mode: str = "interactive") -> bool:
     return all(full[k] == ref[k] for k in keys) and full["env_id"] == ref["env_id"]
 
 
-def continued_from(run: Path) -> str | None:
-    """The source's name if ``run`` is a fork that changed nothing but the number of
-    iterations (the same run continued, `course_lib.mpc.fork`), else None."""
+def fork_record(run: Path) -> dict | None:
+    """A fork's ``fork.json`` (`course_lib.mpc.fork`) with ``changes`` less the number of
+    iterations, which only says how far the fork went on; None if ``run`` is no fork."""
     path = Path(run) / "fork.json"
     if not path.exists():
         return None
     record = json.loads(path.read_text())
-    changes = {k: v for k, v in record["changes"].items() if k != "iterations"}
-    return None if changes else Path(record["source"]).name
+    return {**record, "changes": {k: v for k, v in record["changes"].items()
+                                  if k != "iterations"}}
+
+
+def continued_from(run: Path) -> str | None:
+    """The source's name if ``run`` is a fork that changed nothing but the number of
+    iterations (the same run continued), else None."""
+    record = fork_record(run)
+    return None if record is None or record["changes"] else Path(record["source"]).name
 
 
 def _target_line(runs: list[Path], targets: dict[str, float] = TARGET_RETURN,
                  mode: str = "interactive") -> list[str]:
     # a fork with changes is a paired probe, not a new run; one without continues its
     # source, and then stands in for it (its rounds include the source's)
+    source = {r: continued_from(r) for r in runs}
     best = [r for r in runs if _is_best(json.loads((r / "config.json").read_text()), mode)
-            and (not (r / "fork.json").exists() or continued_from(r))]
-    continued = {continued_from(r): r.name for r in best if continued_from(r)}
+            and (fork_record(r) is None or source[r])]
+    continued = {source[r] for r in best if source[r]}
     best = [r for r in best if r.name not in continued]
     if not best:
         return []
     lines, per_env = [], {}
     for run in best:
-        name = (f"`{run.name}` (`{continued_from(run)}` continued unchanged)"
-                if continued_from(run) else f"`{run.name}`")
+        name = (f"`{run.name}` (`{source[run]}` continued unchanged)" if source[run]
+                else f"`{run.name}`")
         cfg = json.loads((run / "config.json").read_text())
         summary = run / "summary.json"
         reached = json.loads(summary.read_text()).get("iteration", 0) if summary.exists() else 0
