@@ -458,7 +458,7 @@ def _target_line(runs: list[Path], targets: dict[str, float] = TARGET_RETURN,
         _, ev = final_episodes(run)
         m = _means(ev)
         steps = max(r["env_steps"] for r in read_progress(run))
-        env_id = json.loads((run / "config.json").read_text())["env_id"]
+        env_id = cfg["env_id"]
         goal = targets.get(env_id)
         if goal is None:
             continue
