@@ -102,7 +102,9 @@ def _closed_loop_table(runs: list[Path]) -> list[str]:
             label = label0 if i == 0 else ""
             text = text0 if i == 0 else ""
             if start and row["iteration"] == start:
-                text += " (this row's evaluation is the source's)"
+                text += (" (this row's model is refitted in the new shape and evaluated on "
+                         "the source's episode seeds)" if record.get("refit") else
+                         " (this row's evaluation is the source's)")
             nxt = row.get("next_mpc")
             more = (f"{nxt['episodes']}: {nxt['ep_return']:.2f} / {nxt['ep_cost']:.1f} "
                     f"({nxt['cost_median']:.0f})" if nxt else "")

@@ -200,3 +200,11 @@ probe ens5_worst_r2 '{"ensemble_size": 5}' '{"worst_case": true, "cost_margin": 
   --plain --run $E5 --data-iterations 3
 # 15. More rounds on the Point (the run itself extended; its earlier rows stay)
 run point_near_hold4_s0 4
+# 16. The ensemble of 5 in closed loop: seeds 1 and 2 of the preset forked after iteration 3
+# (100,000 env steps) with a refit (train --fork --refit: a fresh ensemble fitted on the
+# data so far, which replays that iteration's evaluation), then a round of its own
+# data. The unchanged car_margin_agg runs are the pairs, on the same episode seeds.
+for s in 1 2; do
+  forked car_ens5_s$s car_margin_agg_s$s 3 4 --ensemble-size 5 --refit &
+done
+wait

@@ -138,3 +138,12 @@ def test_train_fork_continues_a_run_with_changed_settings(tmp_path, capsys):
     assert main(["train", "--fork", str(tmp_path / "src"), "--out", str(tmp_path / "x"),
                  "--env", PM]) == 2
     assert "--env" in capsys.readouterr().err
+    # the model's shape changes only with --refit, which replays the forked evaluation
+    assert main(["train", "--fork", str(tmp_path / "src"), "--out", str(tmp_path / "e"),
+                 "--ensemble-size", "2", "--no-progress", "--quiet"]) == 2
+    assert "needs refit=True (--refit)" in capsys.readouterr().err
+    assert main(["train", "--fork", str(tmp_path / "src"), "--out", str(tmp_path / "e"),
+                 "--ensemble-size", "2", "--refit", "--no-progress", "--quiet"]) == 0
+    assert [r["phase"] for r in read_progress(tmp_path / "e")] == ["random", "random", "eval"]
+    assert main(["train", *TINY, "--out", str(tmp_path / "r"), "--refit"]) == 2
+    assert "--refit: only with --fork SOURCE" in capsys.readouterr().err

@@ -212,7 +212,7 @@ def test_a_fork_refuses_what_would_not_match_the_copied_data(tmp_path):
     train(_tiny(iterations=1), out=tmp_path / "source")
     with pytest.raises(ValueError, match="seed"):
         fork(tmp_path / "source", tmp_path / "a", seed=3)
-    with pytest.raises(ValueError, match="hidden_sizes"):
+    with pytest.raises(ValueError, match=r"\['hidden_sizes'\] needs refit=True"):
         fork(tmp_path / "source", tmp_path / "b", hidden_sizes=(8,))
     with pytest.raises(ValueError, match="horizn"):
         fork(tmp_path / "source", tmp_path / "c", horizn=3)
@@ -221,3 +221,30 @@ def test_a_fork_refuses_what_would_not_match_the_copied_data(tmp_path):
     with pytest.raises(FileExistsError):
         fork(tmp_path / "source", tmp_path / "source", 1)
     assert not any((tmp_path / name).exists() for name in "abcd")
+
+
+def test_a_refit_fork_changes_the_model_shape_and_replays_the_forked_evaluation(tmp_path):
+    from course_lib.models import DynamicsModel
+
+    source = train(_tiny(iterations=2), out=tmp_path / "source").rows
+    fork(tmp_path / "source", tmp_path / "fork", 1, refit=True, ensemble_size=2, iterations=2)
+    folder = RunFolder(tmp_path / "fork")
+    assert DynamicsModel.load(folder.checkpoint_path(1)).n_members == 2
+    assert folder.count(1, "random") == RunFolder(tmp_path / "source").count(1, "random")
+    assert folder.count(1, "eval") == 0  # the old model's evaluation is not the new one's
+    record = json.loads((folder.path / "fork.json").read_text())
+    assert record["refit"] is True and record["changes"] == {"ensemble_size": 2}
+    rows = train(out=tmp_path / "fork", resume=True).rows
+    assert DynamicsModel.load(folder.checkpoint_path(2)).n_members == 2
+    src_eval = [r for r in source if r["iteration"] == 1 and r["phase"] == "eval"]
+    new_eval = [r for r in rows if r["iteration"] == 1 and r["phase"] == "eval"]
+    assert len(new_eval) == len(src_eval)
+    assert _core(new_eval) != _core(src_eval)  # another model on the same episode seeds
+    assert _core([r for r in rows if r["phase"] == "random"]) == \
+        _core([r for r in source if r["phase"] == "random"])
+    # the same refit gives the same model and the same plans (deterministic)
+    fork(tmp_path / "source", tmp_path / "again", 1, refit=True, ensemble_size=2, iterations=2)
+    again = train(out=tmp_path / "again", resume=True).rows
+    assert _core(again) == _core(rows)
+    with pytest.raises(ValueError, match="refit: got 'yes'"):
+        fork(tmp_path / "source", tmp_path / "bad", 1, refit="yes")

@@ -76,6 +76,9 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     # a fork that changes only the number of rounds: the same run continued
     fork(study / "pm_best_s0", study / "pm_best_more_s0", 2, iterations=3)
     train(out=study / "pm_best_more_s0", resume=True, log=quiet)
+    # a fork that refits its model in another shape (an ensemble of 2)
+    fork(study / "pm_best_s0", study / "pm_best_e2_s0", 1, refit=True, ensemble_size=2)
+    train(out=study / "pm_best_e2_s0", resume=True, log=quiet)
     (study / "planner_probe.jsonl").write_text(json.dumps(
         {"run": "runs/x", "iteration": 2, "set": {"cost_penalty": 10}, "episodes": [{}, {}],
          "ep_return_mean": 1.5,
@@ -122,6 +125,9 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     assert "`pm_best_s0` after iteration 1" in fork_rows[0]
     assert "| horizon=3 (this row's evaluation is the source's) | 1 |" in fork_rows[0]
     assert fork_rows[1].startswith("|  |  | 2 |")
+    refit = text[text.index("| pm_best_e2_s0"):].splitlines()[0]
+    assert ("| ensemble_size=2 (this row's model is refitted in the new shape and evaluated "
+            "on the source's episode seeds) | 1 |") in refit
     # the next round's MPC episodes (1 in the ci preset) measure the model of the row above
     assert rows[0]["next_mpc"]["episodes"] == 1 and "next_mpc" not in rows[1]
     assert re.search(r"\| 1: -?\d+\.\d\d / \d+\.\d \(\d+\) \|$", fork_rows[0])
@@ -136,7 +142,7 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
                                     {"course_lib/PointMass-v0": -1e9}, mode="ci"))
     assert "* `pm_best_more_s0` (`pm_best_s0` continued unchanged) (PointMass-v0): " in target
     assert "`pm_best_s0`" not in target.replace("(`pm_best_s0` continued", "")
-    assert "pm_best_h3_s0" not in target
+    assert "pm_best_h3_s0" not in target and "pm_best_e2_s0" not in target
     assert re.search(r"after [\d,]+ env steps\. Target: return ≥ -1000000000 at cost ≤ 5 "
                      r"within 200,000 steps: (met|not met)\.", target)
     assert "| own net | 0.75 / 0.80 | 0.05 / 0.02 | 0.02 / 0.09 |  |" in text

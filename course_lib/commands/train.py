@@ -125,11 +125,12 @@ def cmd_train(args) -> int:
         overrides = {f.name: _convert(f.name, getattr(args, f.name)) for f in _option_fields()
                      if getattr(args, f.name) is not None}
         at = None if args.at is None else _int("--at", args.at, 1)
-        fork(args.fork, args.out, at, **overrides)
+        fork(args.fork, args.out, at, refit=args.refit, **overrides)
         train(out=args.out, resume=True, **_quiet(args))
         return 0
-    if args.at is not None:
-        raise ValueError("--at: only with --fork SOURCE")
+    if args.at is not None or args.refit:
+        raise ValueError(f"{'--at' if args.at is not None else '--refit'}: only with "
+                         "--fork SOURCE")
     config, _ = _config_from_args(args)
     _check_env(config.env_id)
     out = args.out or f"runs/{config.env_id.split('/')[-1]}-{config.planner}-s{config.seed}"
@@ -228,6 +229,9 @@ def register(subparsers) -> None:
                         "on with the options given here changed (a paired comparison)")
     p.add_argument("--at", default=None, metavar="N",
                    help="with --fork: the iteration to fork after (default: the latest)")
+    p.add_argument("--refit", action="store_true",
+                   help="with --fork: refit iteration N's model in the new shape (needed to "
+                        "change e.g. --ensemble-size), then replay its evaluation")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--quiet", action="store_true", help="no line per episode")
     group = p.add_argument_group("run settings (override the preset)")

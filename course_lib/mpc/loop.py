@@ -338,16 +338,20 @@ def train(config: RunConfig | None = None, out="runs/run", *, resume: bool = Fal
         torch.set_num_threads(before)
 
 
-# RunConfig fields a fork may not change: they shape the data already collected or the
-# networks in the copied checkpoints (the episode seeds come from ``seed``).
+# RunConfig fields a fork may not change: they shape the data already collected (the
+# episode seeds come from ``seed``).
 FORK_FIXED = ("env_id", "env_kwargs", "seed", "action_repeat", "obs_nearest",
-              "max_episode_steps", "random_episodes", "random_hold", "hidden_sizes",
-              "activation", "separate_reward", "separate_cost", "cost_head", "cost_input",
-              "cost_features", "cost_rotations", "cost_lookahead", "ensemble_size",
-              "replay_buffer", "buffer_capacity")
+              "max_episode_steps", "random_episodes", "random_hold", "replay_buffer",
+              "buffer_capacity")
+# ... and these shape the networks in the copied checkpoints: a fork may change them only
+# with ``refit=True``, which fits a new model of the new shape on the copied data.
+FORK_REFIT = ("hidden_sizes", "activation", "separate_reward", "separate_cost", "cost_head",
+              "cost_input", "cost_features", "cost_rotations", "cost_lookahead",
+              "ensemble_size")
 
 
-def fork(source, out, iteration: int | None = None, **overrides) -> Path:
+def fork(source, out, iteration: int | None = None, *, refit: bool = False,
+         **overrides) -> Path:
     """A new run folder ``out`` that continues ``source`` from the end of ``iteration``
     (default: its latest checkpoint) with some settings changed, for a paired comparison:
     both runs share the data and models up to there, so what differs after it is the change.
@@ -355,14 +359,22 @@ def fork(source, out, iteration: int | None = None, **overrides) -> Path:
     Iterations 1..``iteration`` (episodes, fits, checkpoints) are copied as they are;
     ``train(out=out, resume=True)`` then runs iterations ``iteration + 1 ..
     config.iterations`` under the new settings. ``overrides`` may change anything but
-    `FORK_FIXED`. When the new settings plan with a value past the horizon and the copied
-    checkpoint has none (or one of another discount or features), one is fitted on the
-    copied MPC episodes, as the loop would have after that iteration's fit. ``out/fork.json`` records the source, the iteration and
-    the changes. A fork with no changes continues exactly as resuming ``source`` would."""
+    `FORK_FIXED`, and `FORK_REFIT` only with ``refit=True``: then the model of
+    ``iteration`` is replaced by a fresh one of the new shape, fitted on all the data
+    through ``iteration`` (``epochs`` epochs, the loop's fit seed for that iteration), and
+    that iteration's evaluation episodes, which the old model played, are left out, so
+    resuming plays them again with the new model on the same episode seeds; the later
+    fits warm-start from it as usual. When the new settings plan with a value past the
+    horizon and the checkpoint has none (or one of another discount or features), one is
+    fitted on the copied MPC episodes, as the loop would have after that iteration's fit.
+    ``out/fork.json`` records the source, the iteration, the changes and ``refit``. A fork
+    with no changes continues exactly as resuming ``source`` would."""
     import shutil
 
     from course_lib.models import DynamicsModel
 
+    if not isinstance(refit, bool):
+        raise ValueError(f"refit: got {refit!r}, expected True or False")
     src = RunFolder.open(source)
     config = src.config()
     unknown = sorted(set(overrides) - set(config.to_dict()))
@@ -370,9 +382,15 @@ def fork(source, out, iteration: int | None = None, **overrides) -> Path:
         raise ValueError(f"fork: {unknown} are not RunConfig settings")
     bad = sorted(set(overrides) & set(FORK_FIXED))
     if bad:
-        raise ValueError(f"fork: cannot change {bad}: they shape the data and the models "
-                         f"the fork copies; changeable are the loop's later rounds, the fits "
-                         f"and the planner")
+        raise ValueError(f"fork: cannot change {bad}: they shape the data the fork copies; "
+                         f"changeable are the loop's later rounds, the fits and the planner "
+                         f"(and, with refit, the model's shape)")
+    shape = sorted(k for k in set(overrides) & set(FORK_REFIT)
+                   if overrides[k] != config.to_dict().get(k))
+    if shape and not refit:
+        raise ValueError(f"fork: changing {shape} needs refit=True (--refit): the copied "
+                         f"checkpoints hold networks of the old shape; a refit fits a new "
+                         f"model on the data through the fork's iteration")
     if iteration is None:
         latest = src.latest_checkpoint()
         if latest is None:
@@ -396,15 +414,19 @@ def fork(source, out, iteration: int | None = None, **overrides) -> Path:
     for it in src.iterations_started():
         if it > iteration:
             break
+        # a refit model has not played the source's evaluation episodes of its iteration
+        skip = shutil.ignore_patterns("eval_*") if refit and it == iteration else None
         shutil.copytree(src.path / "episodes" / f"iter_{it:03d}",
-                        folder.path / "episodes" / f"iter_{it:03d}")
+                        folder.path / "episodes" / f"iter_{it:03d}", ignore=skip)
     (folder.path / "checkpoints").mkdir(exist_ok=True)
     (folder.path / "curves").mkdir(exist_ok=True)
     for it in range(1, iteration + 1):
         shutil.copy2(src.checkpoint_path(it), folder.checkpoint_path(it))
         for name in (f"fit_{it:03d}.json", f"value_{it:03d}.json"):
-            if (src.path / "curves" / name).exists():
+            if (src.path / "curves" / name).exists() and not (refit and it == iteration):
                 shutil.copy2(src.path / "curves" / name, folder.path / "curves" / name)
+    if refit:
+        _refit(folder, new, iteration)
     if new.value_weight > 0 or new.cost_to_go_weight > 0:
         model = DynamicsModel.load(folder.checkpoint_path(iteration), device=new.device)
         features = value_features(new)
@@ -424,9 +446,31 @@ def fork(source, out, iteration: int | None = None, **overrides) -> Path:
     atomic_write_json(folder.path / "fork.json",
                       {"source": str(src.path), "iteration": iteration,
                        "changes": {k: v for k, v in new.to_dict().items()
-                                   if v != config.to_dict().get(k)}})
+                                   if v != config.to_dict().get(k)},
+                       **({"refit": True} if refit else {})})
     os.replace(tmp, out)
     return out
+
+
+def _refit(folder: RunFolder, config: RunConfig, iteration: int) -> None:
+    """Replace checkpoint ``iteration`` of a fork by a fresh model of ``config``'s shape,
+    fitted on the fork's data through that iteration (as the loop fits at iteration 1)."""
+    env = make_env(config)
+    state_dim, action_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    buffer = folder_buffer(folder, state_dim, action_dim, capacity=config.buffer_capacity)
+    model = make_model(config, state_dim, action_dim, env)
+    env.close()
+    if config.verbose:
+        _write(f"fork: refit of iteration {iteration}'s model on {len(buffer)} transitions",
+               None)
+    data = buffer if config.replay_buffer else buffer.arrays(iterations=[iteration])
+    curve = model.fit(data, epochs=config.epochs, progress=config.progress,
+                      seed=config.seed * 1000 + iteration)
+    folder.save_curve(iteration, curve.to_dict())
+    model.save(folder.checkpoint_path(iteration))
+    if config.verbose:
+        _write(f"fork: refit: train loss {curve.train_loss[-1]:.4g}, val loss "
+               f"{curve.test_loss[-1]:.4g}, {curve.train_s:.1f} s", None)
 
 
 def evaluate(run, episodes: int | None = None, iteration: int | None = None,
