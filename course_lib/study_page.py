@@ -119,6 +119,72 @@ def _closed_loop_table(runs: list[Path]) -> list[str]:
     return lines
 
 
+def paired_rows(fork_run: Path, source_run: Path) -> list[dict]:
+    """A fork against its source on the same episode seeds, one row per model from the
+    fork's iteration on: that model's evaluation episodes and the next round's MPC
+    episodes (which it drove), each paired with the source's episode of the same
+    iteration, phase and index. The forked iteration's own evaluation counts only after a
+    refit (otherwise both runs share it). Differences are fork minus source."""
+    record = fork_record(fork_run)
+    start = record["iteration"]
+    rows = {name: read_progress(run) for name, run in (("fork", fork_run),
+                                                        ("source", source_run))}
+
+    def episodes(name, iteration, phase):
+        return [r for r in rows[name] if r["iteration"] == iteration and r["phase"] == phase]
+
+    out = []
+    for it in sorted({r["iteration"] for r in rows["fork"] if r["iteration"] >= start}):
+        pairs = []
+        for iteration, phase in ((it, "eval"), (it + 1, "mpc")):
+            if iteration == start and not record.get("refit"):
+                continue
+            mine, theirs = episodes("fork", iteration, phase), episodes("source", iteration,
+                                                                         phase)
+            pairs += list(zip(mine, theirs, strict=False))  # the fork may be cut short
+        if not pairs:
+            continue
+        row = {"iteration": it, "episodes": len(pairs)}
+        for key in ("ep_return", "ep_cost"):
+            a = np.asarray([p[0][key] for p in pairs], dtype=np.float64)
+            b = np.asarray([p[1][key] for p in pairs], dtype=np.float64)
+            d = a - b
+            row[key] = (float(a.mean()), float(b.mean()), float(d.mean()),
+                        float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else float("nan"))
+        out.append(row)
+    return out
+
+
+def _paired_lines(runs: list[Path]) -> list[str]:
+    by_name = {r.name: r for r in runs}
+    lines = []
+    for run in runs:
+        record = fork_record(run)
+        if record is None or not record["changes"]:
+            continue
+        source = by_name.get(Path(record["source"]).name)
+        if source is None:
+            continue
+        for i, row in enumerate(paired_rows(run, source)):
+            r, c = row["ep_return"], row["ep_cost"]
+            lines.append(f"| {run.name if i == 0 else ''} | "
+                         f"{_kv(record['changes']) if i == 0 else ''} | {row['iteration']} | "
+                         f"{row['episodes']} | {r[0]:.2f} / {c[0]:.1f} | {r[1]:.2f} / "
+                         f"{c[1]:.1f} | {r[2]:+.2f} ± {r[3]:.2f} | {c[2]:+.1f} ± {c[3]:.1f} |")
+    if not lines:
+        return []
+    return ["### Paired forks: each change against its source", "",
+            "A fork and its source play the same episode seeds, so each fork's model is "
+            "compared episode by episode with the source's model of the same iteration: "
+            "in its evaluation episodes and in the next round's MPC episodes, which it "
+            "drove (the forked iteration's own evaluation only where the fork refitted "
+            "the model). The differences are the fork's minus the source's, ± their "
+            "standard error over the pairs.", "",
+            "| fork | change | model of iteration | paired episodes | fork: return / cost | "
+            "source: return / cost | return difference | cost difference |",
+            "|---|---|---|---|---|---|---|---|", *lines, ""]
+
+
 def _jsonl(path: Path) -> list[dict]:
     return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
 
@@ -516,6 +582,7 @@ def study_section(study: Path, baseline_runs: list[Path] = ()) -> list[str]:
              "iteration's model is fitted on random-action data only; every later one on "
              "that plus all MPC episodes so far (Algorithm 4).", "",
              *_closed_loop_table(runs), ""]
+    parts += _paired_lines(runs)
     parts += _target_line(runs)
     parts += _probe_lines(study)
     lessons = study / "lessons.md"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 import pytest
 
 import course_lib
@@ -11,7 +12,7 @@ from course_lib.baselines import TRPOConfig, train_trpo
 from course_lib.models import collect_random
 from course_lib.mpc.config import make_config
 from course_lib.mpc.loop import fork, train
-from course_lib.mpc.runfolder import atomic_write_json
+from course_lib.mpc.runfolder import atomic_write_json, read_progress
 from course_lib.results import final_eval, lr_sweep, results_table, steps_to_reach
 from course_lib.results_page import build_page, collect, page_commands
 
@@ -143,6 +144,25 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     assert "* `pm_best_more_s0` (`pm_best_s0` continued unchanged) (PointMass-v0): " in target
     assert "`pm_best_s0`" not in target.replace("(`pm_best_s0` continued", "")
     assert "pm_best_h3_s0" not in target and "pm_best_e2_s0" not in target
+    # paired forks: episode by episode against the source, on the same seeds
+    from course_lib.study_page import paired_rows
+    src_rows = read_progress(study / "pm_best_s0")
+    n_eval = sum(r["phase"] == "eval" and r["iteration"] == 1 for r in src_rows)
+    n_mpc = sum(r["phase"] == "mpc" and r["iteration"] == 2 for r in src_rows)
+    h3 = paired_rows(study / "pm_best_h3_s0", study / "pm_best_s0")
+    assert [(r["iteration"], r["episodes"]) for r in h3][0] == (1, n_mpc)  # eval 1 shared
+    e2 = paired_rows(study / "pm_best_e2_s0", study / "pm_best_s0")
+    assert (e2[0]["iteration"], e2[0]["episodes"]) == (1, n_eval + n_mpc)
+    mine = [r["ep_return"] for r in read_progress(study / "pm_best_e2_s0")
+            if r["phase"] == "eval" and r["iteration"] == 1]
+    theirs = [r["ep_return"] for r in src_rows if r["phase"] == "eval" and r["iteration"] == 1]
+    assert e2[0]["ep_return"][1] == pytest.approx(np.mean(
+        theirs + [r["ep_return"] for r in src_rows if r["phase"] == "mpc"
+                  and r["iteration"] == 2]))
+    assert e2[0]["ep_return"][2] == pytest.approx(e2[0]["ep_return"][0] - e2[0]["ep_return"][1])
+    assert len(mine) == n_eval
+    assert "### Paired forks: each change against its source" in text
+    assert f"| pm_best_e2_s0 | ensemble_size=2 | 1 | {n_eval + n_mpc} | " in text
     assert re.search(r"after [\d,]+ env steps\. Target: return ≥ -1000000000 at cost ≤ 5 "
                      r"within 200,000 steps: (met|not met)\.", target)
     assert "| own net | 0.75 / 0.80 | 0.05 / 0.02 | 0.02 / 0.09 |  |" in text
