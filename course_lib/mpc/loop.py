@@ -242,9 +242,11 @@ class _Session:
                            f"  cost {ep.ep_cost:6.1f}  goals {ep.goals:3d}  steps {ep.env_steps:5d}"
                            f"  plan {ep.plan_ms:6.2f} ms  {ep.wall_s:6.1f} s", self.log)
 
-    def _fit(self, iteration: int) -> None:
+    def _fit(self, iteration: int, fresh: bool = False) -> None:
+        """Fit iteration ``iteration``'s model (a new one at iteration 1 or if ``fresh``,
+        else warm from the previous checkpoint) and commit its checkpoint."""
         cfg = self.config
-        if iteration == 1:
+        if iteration == 1 or fresh:
             space = self.env.observation_space, self.env.action_space
             model = make_model(cfg, space[0].shape[0], space[1].shape[0], self.env)
         else:
@@ -425,8 +427,8 @@ def fork(source, out, iteration: int | None = None, *, refit: bool = False,
         for name in (f"fit_{it:03d}.json", f"value_{it:03d}.json"):
             if (src.path / "curves" / name).exists() and not (refit and it == iteration):
                 shutil.copy2(src.path / "curves" / name, folder.path / "curves" / name)
-    if refit:
-        _refit(folder, new, iteration)
+    if refit:  # a fresh model of the new shape on the data through ``iteration``
+        _Session(folder, new, None)._fit(iteration, fresh=True)
     if new.value_weight > 0 or new.cost_to_go_weight > 0:
         model = DynamicsModel.load(folder.checkpoint_path(iteration), device=new.device)
         features = value_features(new)
@@ -450,27 +452,6 @@ def fork(source, out, iteration: int | None = None, *, refit: bool = False,
                        **({"refit": True} if refit else {})})
     os.replace(tmp, out)
     return out
-
-
-def _refit(folder: RunFolder, config: RunConfig, iteration: int) -> None:
-    """Replace checkpoint ``iteration`` of a fork by a fresh model of ``config``'s shape,
-    fitted on the fork's data through that iteration (as the loop fits at iteration 1)."""
-    env = make_env(config)
-    state_dim, action_dim = env.observation_space.shape[0], env.action_space.shape[0]
-    buffer = folder_buffer(folder, state_dim, action_dim, capacity=config.buffer_capacity)
-    model = make_model(config, state_dim, action_dim, env)
-    env.close()
-    if config.verbose:
-        _write(f"fork: refit of iteration {iteration}'s model on {len(buffer)} transitions",
-               None)
-    data = buffer if config.replay_buffer else buffer.arrays(iterations=[iteration])
-    curve = model.fit(data, epochs=config.epochs, progress=config.progress,
-                      seed=config.seed * 1000 + iteration)
-    folder.save_curve(iteration, curve.to_dict())
-    model.save(folder.checkpoint_path(iteration))
-    if config.verbose:
-        _write(f"fork: refit: train loss {curve.train_loss[-1]:.4g}, val loss "
-               f"{curve.test_loss[-1]:.4g}, {curve.train_s:.1f} s", None)
 
 
 def evaluate(run, episodes: int | None = None, iteration: int | None = None,
