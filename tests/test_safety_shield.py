@@ -11,10 +11,12 @@ import pytest  # noqa: E402
 
 import course_lib  # noqa: E402
 from course_lib.envs.point_mass import PointMassEnv  # noqa: E402
+from course_lib.mpc import RandomAgent  # noqa: E402
 from course_lib.safety import (  # noqa: E402
     Label,
     ModelSource,
     Shield,
+    ShieldedAgent,
     SimulatorSource,
     confusion_matrix,
     coverage,
@@ -90,6 +92,61 @@ def test_shield_falls_back_to_the_safest_candidate_inside_a_hazard():
     assert shield.stats.fallbacks == 1 and shield.stats.rejected == 4
     assert any(np.array_equal(action, c) for c in CANDS)
     assert action[0] == 1.0                    # out along +x, the shortest way
+
+
+def _play(env, agent, seed, steps=100):
+    """One episode of ``agent`` on a 6-tuple env: its actions and its total cost."""
+    obs, _ = env.reset(seed=seed)
+    agent.reset(seed=seed)
+    actions, cost = [], 0.0
+    for _ in range(steps):
+        actions.append(agent.act(obs))
+        obs, _, c, terminated, truncated, _ = env.step(actions[-1])
+        cost += float(c)
+        if terminated or truncated:
+            break
+    return np.array(actions), cost
+
+
+def _runs(actions):
+    """Lengths of the runs of equal consecutive actions."""
+    change = np.flatnonzero(np.any(np.diff(actions, axis=0) != 0, axis=1)) + 1
+    return np.diff(np.concatenate([[0], change, [len(actions)]]))
+
+
+def test_held_shielded_exploration_keeps_safe_actions_and_drops_unsafe_ones():
+    env = _ringed()
+    costs = {1: [], 4: []}
+    for hold in costs:
+        agent = ShieldedAgent(Shield(SimulatorSource(env), CANDS, lookahead=5, seed=0),
+                              hold=hold)
+        runs = []
+        for seed in range(10 if hold == 1 else 30):
+            actions, cost = _play(env, agent, seed)
+            costs[hold].append(cost)
+            runs.append(_runs(actions))
+        runs = np.concatenate(runs)
+        if hold == 1:
+            assert (runs == 1).mean() > 0.95          # a fresh proposal every decision
+        else:
+            assert runs.max() <= 4 and (runs == 4).mean() > 0.5   # held up to 4 ...
+            assert (runs < 4).sum() > 0                           # ... dropped when unsafe
+        assert agent.shield.stats.decisions == runs.sum()         # one per action
+    base = [_play(env, RandomAgent(env.action_space, hold=4), s)[1]
+            for s in range(30)]
+    _clear_margin(np.array(base), np.array(costs[4]))
+    # hold=1 is the unheld shield exactly: the same actions as Shield.act
+    shield = Shield(SimulatorSource(env), CANDS, lookahead=5, seed=3)
+    env.reset(seed=3)
+    direct = [shield.act() for _ in range(5)]
+    agent = ShieldedAgent(Shield(SimulatorSource(env), CANDS, lookahead=5, seed=0))
+    env.reset(seed=3)
+    agent.shield.rng = np.random.default_rng(3)
+    assert all(np.array_equal(a, agent.act(None)) for a in direct)
+    with pytest.raises(ValueError, match="hold: got 0"):
+        ShieldedAgent(shield, hold=0)
+    with pytest.raises(ValueError, match="hold: got 4 with an agent"):
+        ShieldedAgent(shield, RandomAgent(env.action_space), hold=4)
 
 
 def test_shield_checks_its_arguments():

@@ -17,6 +17,7 @@ from course_lib.models.training import as_transitions, near_miss_costs, onpolicy
 from course_lib.mpc import RunConfig
 from course_lib.mpc.config import make_config
 from course_lib.mpc.loop import shielded, train
+from course_lib.mpc.runfolder import RunFolder
 from course_lib.planners import Objective
 from course_lib.safety import Shield, ShieldedAgent, SimulatorSource, grid_candidates
 
@@ -194,10 +195,15 @@ def test_the_loop_runs_every_lever_at_once(tmp_path):
     cfg = make_config("fast", mode="ci", env_id="course_lib/PointMass-v0", planner="cem",
                       elites=10, cost_head="classifier", cost_lookahead=3, onpolicy_repeat=2,
                       separate_reward=True, separate_cost=True, ensemble_size=2,
-                      disagreement_penalty=1.0, shield="both", progress=False,
-                      verbose=False, threads=1)
+                      disagreement_penalty=1.0, shield="both", random_hold=3,
+                      progress=False, verbose=False, threads=1)
     result = train(cfg, out=tmp_path / "run")
     assert result.summary["episodes"] == 1
+    # the shielded random phase keeps random_hold: its safe actions are held 3 decisions
+    actions = RunFolder(tmp_path / "run").load_episode(1, "random", 0)[1]["actions"]
+    change = np.flatnonzero(np.any(np.diff(actions, axis=0) != 0, axis=1)) + 1
+    runs = np.diff(np.concatenate([[0], change, [len(actions)]]))
+    assert runs.max() <= 3 and (runs == 3).mean() > 0.5, runs
     model_cfg = cfg.model_config()
     assert (model_cfg.separate_cost, model_cfg.cost_lookahead, model_cfg.onpolicy_repeat) == (
         True, 3, 2)

@@ -120,7 +120,8 @@ class RunConfig:
     value_features: str | list | None = None  # the entries V reads (as cost_features);
                                               # None: the whole state
     # the shield of thesis 1.6 in the loop: off, random (iteration 1's exploration, with
-    # the simulator), mpc (MPC actions checked by the learned model) or both
+    # the simulator; safe actions are still held for random_hold decisions), mpc (MPC
+    # actions checked by the learned model) or both
     shield: str = "off"
     shield_source: str = "model"      # for MPC: model (learned) or simulator (privileged)
     shield_lookahead: int = 3         # k decisions each candidate is held for

@@ -214,7 +214,8 @@ class _Session:
             from course_lib.safety import ShieldedAgent
 
             shield = make_shield(cfg, self.env, None if phase == "random" else model)
-            agent = ShieldedAgent(shield, None if phase == "random" else agent)
+            agent = (ShieldedAgent(shield, hold=cfg.random_hold) if phase == "random"
+                     else ShieldedAgent(shield, agent))
         bar = tqdm(total=n, initial=done, desc=f"iteration {iteration} {phase}",
                    disable=not cfg.progress, leave=False)
         with bar:

@@ -96,28 +96,52 @@ class Shield:
     def filter(self, action, state=None) -> np.ndarray:
         """Let a chosen action (e.g. the MPC plan's first) through if its next state is
         safe; otherwise the safest candidate from ``state`` (the shield around MPC)."""
-        action = np.asarray(action, dtype=np.float64).reshape(1, -1)
+        action = np.asarray(action, dtype=np.float64).reshape(-1)
         if getattr(self.source, "uses_env_state", False):
             state = None
-        chosen = self.source.first_safe_successor(state, action, self.candidates,
-                                                  self.lookahead, self.epsilon)
         self._decisions += 1
-        if chosen is not None:
-            return action[0].copy()
+        if self._is_safe(action, state):
+            return action.copy()
         self._rejected += 1
         self._fallbacks += 1
         return self.candidates[self.safest_candidate(state)].copy()
+
+    def keep(self, action, state=None) -> bool:
+        """Whether a held exploration action may be kept for one more decision: its next
+        state is safe (`ShieldedAgent` with ``hold`` > 1). Kept, it counts as a decision;
+        not kept, as a rejected proposal, and `act` then draws the decision's action."""
+        action = np.asarray(action, dtype=np.float64).reshape(-1)
+        if getattr(self.source, "uses_env_state", False):
+            state = None
+        if self._is_safe(action, state):
+            self._decisions += 1
+            return True
+        self._rejected += 1
+        return False
+
+    def _is_safe(self, action: np.ndarray, state) -> bool:
+        return self.source.first_safe_successor(state, action.reshape(1, -1), self.candidates,
+                                                self.lookahead, self.epsilon) is not None
 
 
 class ShieldedAgent:
     """An agent whose every action passes through a `Shield` (random or MPC, thesis 1.6).
 
     ``agent=None`` is shielded random exploration (`Shield.act`); otherwise the agent's
-    action is checked with `Shield.filter`. ``last_info`` passes through.
+    action is checked with `Shield.filter`. ``hold`` (exploration only) keeps each drawn
+    action for up to that many decisions, as `course_lib.mpc.RandomAgent` does with its
+    ``hold``, re-checking it at every one (`Shield.keep`) and drawing afresh as soon as it
+    would lead to a critical or unsafe state. ``last_info`` passes through.
     """
 
-    def __init__(self, shield: Shield, agent=None):
-        self.shield, self.agent = shield, agent
+    def __init__(self, shield: Shield, agent=None, hold: int = 1):
+        if isinstance(hold, bool) or not isinstance(hold, numbers.Integral) or hold < 1:
+            raise ValueError(f"hold: got {hold!r}, expected an integer >= 1")
+        if agent is not None and hold != 1:
+            raise ValueError(f"hold: got {hold!r} with an agent; hold applies to shielded "
+                             "random exploration (agent=None) only")
+        self.shield, self.agent, self.hold = shield, agent, int(hold)
+        self._held, self._left = None, 0
 
     @property
     def last_info(self):
@@ -128,11 +152,16 @@ class ShieldedAgent:
             self.agent.reset(seed=seed)
         if seed is not None:
             self.shield.rng = np.random.default_rng(seed)
+        self._held, self._left = None, 0
 
     def act(self, obs) -> np.ndarray:
-        if self.agent is None:
-            return self.shield.act(obs)
-        return self.shield.filter(self.agent.act(obs), obs)
+        if self.agent is not None:
+            return self.shield.filter(self.agent.act(obs), obs)
+        if self._left > 0 and self.shield.keep(self._held, obs):
+            self._left -= 1
+        else:
+            self._held, self._left = self.shield.act(obs), self.hold - 1
+        return self._held.copy()
 
 
 class ExplorationLog(NamedTuple):
