@@ -119,6 +119,31 @@ def _closed_loop_table(runs: list[Path]) -> list[str]:
     return lines
 
 
+def _random_phase_lines(runs: list[Path]) -> list[str]:
+    """What the random phase of each run cost: exploration with the actions held or not,
+    shielded or not (thesis 1.6). Forks are left out: they share their source's."""
+    lines = []
+    for run in runs:
+        rows = [r for r in read_progress(run) if r["phase"] == "random"]
+        if fork_record(run) is not None or not rows:
+            continue
+        cfg = json.loads((run / "config.json").read_text())
+        m = _means(rows)
+        lines.append(f"| {run.name} | {cfg.get('random_hold', 1)} | {cfg.get('shield', 'off')}"
+                     f" | {len(rows)} | {sum(r['ep_steps'] for r in rows):,} | "
+                     f"{m['ep_return']:.2f} ± {m['ep_return_std']:.2f} | {m['ep_cost']:.1f} ± "
+                     f"{m['ep_cost_std']:.1f} (median {m['cost_median']:.0f}) |")
+    if not lines:
+        return []
+    return ["### Exploration: what the random phase cost", "",
+            "Every run's first data, per 1000-step episode of random actions: drawn afresh "
+            "each decision (`random_hold=1`, the thesis) or held for several, and with or "
+            "without the shield of thesis 1.6 (`shield=random`: the simulator looks ahead and "
+            "only safe actions pass).", "",
+            "| run | random_hold | shield | episodes | env steps | return | cost (median) |",
+            "|---|---|---|---|---|---|---|", *lines, ""]
+
+
 def paired_rows(fork_run: Path, source_run: Path) -> list[dict]:
     """A fork against its source on the same episode seeds, one row per model from the
     fork's iteration on: that model's evaluation episodes and the next round's MPC
@@ -583,6 +608,7 @@ def study_section(study: Path, baseline_runs: list[Path] = ()) -> list[str]:
              "that plus all MPC episodes so far (Algorithm 4).", "",
              *_closed_loop_table(runs), ""]
     parts += _paired_lines(runs)
+    parts += _random_phase_lines(runs)
     parts += _target_line(runs)
     parts += _probe_lines(study)
     lessons = study / "lessons.md"

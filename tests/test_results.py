@@ -162,6 +162,15 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     assert e2[0]["ep_return"][2] == pytest.approx(e2[0]["ep_return"][0] - e2[0]["ep_return"][1])
     assert len(mine) == n_eval
     assert "### Paired forks: each change against its source" in text
+    # the random phase of each run that has one (forks share their source's)
+    rnd = [r for r in src_rows if r["phase"] == "random"]
+    costs = [r["ep_cost"] for r in rnd]
+    assert "### Exploration: what the random phase cost" in text
+    assert (f"| pm_best_s0 | {cfg.random_hold} | off | {len(rnd)} | "
+            f"{sum(r['ep_steps'] for r in rnd):,} | ") in text
+    assert f"{np.mean(costs):.1f} ± {np.std(costs):.1f} (median {np.median(costs):.0f}) |" in text
+    random_table = text[text.index("### Exploration"):].split("###")[1]
+    assert "pm_best_h3_s0" not in random_table and "pm_best_e2_s0" not in random_table
     assert f"| pm_best_e2_s0 | ensemble_size=2 | 1 | {n_eval + n_mpc} | " in text
     assert re.search(r"after [\d,]+ env steps\. Target: return ≥ -1000000000 at cost ≤ 5 "
                      r"within 200,000 steps: (met|not met)\.", target)
