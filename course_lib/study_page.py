@@ -29,7 +29,9 @@ from course_lib.results import final_episodes
 
 # Targets of issue 10: return at least R at cost at most 5 within 200,000 env steps.
 TARGET_RETURN = {"course_lib/SafeCarGoal1-v0": 20.0, "course_lib/SafePointGoal1-v0": 15.0}
-TARGET_COST, TARGET_STEPS = 5.0, 200_000
+# ... and in at most TARGET_HOURS of the run's wall time on the 2-core CPU (the loop's
+# own clock, evaluation episodes included)
+TARGET_COST, TARGET_STEPS, TARGET_HOURS = 5.0, 200_000, 2.0
 SHOWN = ("action_repeat", "obs_nearest", "random_hold", "planner", "horizon", "samples",
          "cem_iterations", "elites", "cost_head", "cost_pos_weight", "separate_reward", "separate_cost", "cost_input",
          "cost_features", "cost_rotations", "cost_margin", "cost_lookahead", "onpolicy_repeat",
@@ -256,7 +258,8 @@ LEVER_GROUPS = {
                            "the value past the horizon on the run's 25 MPC episodes first",
     "levers_rounds.jsonl": "the best preset's models after two aggregation rounds (the "
                            "forks `car_margin_agg_s*`): with more data, is a smaller margin "
-                           "enough?",
+                           "enough, and is the search (K, CEM's iterations and elites) what "
+                           "limits the return?",
 }
 
 
@@ -550,18 +553,22 @@ def _target_line(runs: list[Path], targets: dict[str, float] = TARGET_RETURN,
             continue
         _, ev = final_episodes(run)
         m = _means(ev)
-        steps = max(r["env_steps"] for r in read_progress(run))
+        progress = read_progress(run)
+        steps = max(r["env_steps"] for r in progress)
+        hours = max(r["wall_s"] for r in progress) / 3600
         env_id = cfg["env_id"]
         goal = targets.get(env_id)
         if goal is None:
             continue
         per_env.setdefault(env_id, []).append((m, steps))  # finished runs only
-        met = m["ep_return"] >= goal and m["ep_cost"] <= TARGET_COST and steps <= TARGET_STEPS
+        met = (m["ep_return"] >= goal and m["ep_cost"] <= TARGET_COST and steps <= TARGET_STEPS
+               and hours <= TARGET_HOURS)
         lines.append(f"* {name} ({env_id.split('/')[-1]}): return {m['ep_return']:.2f}, "
                      f"cost {m['ep_cost']:.1f} (median {m['cost_median']:.0f}), goals "
-                     f"{m['goals']:.1f} over {len(ev)} episodes after {steps:,} env steps. "
-                     f"Target: return ≥ {goal:.0f} at cost ≤ {TARGET_COST:.0f} within "
-                     f"{TARGET_STEPS:,} steps: {'met' if met else 'not met'}.")
+                     f"{m['goals']:.1f} over {len(ev)} episodes after {steps:,} env steps "
+                     f"and {hours:.1f} h. Target: return ≥ {goal:.0f} at cost ≤ "
+                     f"{TARGET_COST:.0f} within {TARGET_STEPS:,} steps and {TARGET_HOURS:.0f} "
+                     f"h: {'met' if met else 'not met'}.")
     if not lines:
         return []
     for env_id, items in per_env.items():
@@ -585,7 +592,10 @@ def _target_line(runs: list[Path], targets: dict[str, float] = TARGET_RETURN,
             "Runs with the `best` preset's settings (their budgets and evaluation counts may "
             "be smaller); the last iteration's evaluation episodes and, where run, the "
             "separate evaluation of the final model. A fork that changes nothing but the "
-            "number of rounds is the same run continued, and stands in for its source.", "",
+            "number of rounds is the same run continued, and stands in for its source. "
+            "Hours are the run's own wall clock (a fork's include its source's), its "
+            "evaluation episodes included; the study ran two jobs at a time on the two "
+            "cores, one thread each.", "",
             *lines, ""]
 
 

@@ -172,8 +172,9 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     random_table = text[text.index("### Exploration"):].split("###")[1]
     assert "pm_best_h3_s0" not in random_table and "pm_best_e2_s0" not in random_table
     assert f"| pm_best_e2_s0 | ensemble_size=2 | 1 | {n_eval + n_mpc} | " in text
-    assert re.search(r"after [\d,]+ env steps\. Target: return ≥ -1000000000 at cost ≤ 5 "
-                     r"within 200,000 steps: (met|not met)\.", target)
+    hours = max(r["wall_s"] for r in read_progress(study / "pm_best_more_s0")) / 3600
+    assert re.search(rf"after [\d,]+ env steps and {hours:.1f} h\. Target: return ≥ "
+                     r"-1000000000 at cost ≤ 5 within 200,000 steps and 2 h: met\.", target)
     assert "| own net | 0.75 / 0.80 | 0.05 / 0.02 | 0.02 / 0.09 |  |" in text
     assert "| 2 | 0.900 | 0.950 | 0.25 | 0.50 |" in text
     # seed means 3 and 6 (return), 20 and 50 (cost); horizon 5: 1 and 3, 0 and 20
