@@ -208,3 +208,18 @@ for s in 1 2; do
   forked car_ens5_s$s car_margin_agg_s$s 3 4 --ensemble-size 5 --refit &
 done
 wait
+# 17. The ensemble without the margin in closed loop: the two ensemble forks forked again
+# after iteration 3, now planning with the worst member's cost and no margin (point 16's
+# best row on fixed data). The car_ens5 runs are the pairs, on the same episode seeds.
+for s in 1 2; do
+  forked car_ens5_worst_s$s car_ens5_s$s 3 4 --worst-case true --cost-margin 0 &
+done
+wait
+# 18. Shielded exploration (thesis 1.6) for the random phase of the best preset: the
+# simulator's lookahead filters the held random actions. Iteration 1 only (the random
+# data and the model fitted on it); car_best_margin_s0's iteration 1 is the pair.
+run car_shield_random_s0 1 --env $CAR --preset best --cost-margin 0.03 --seed 0 --shield random
+# 19. The search itself on the models after two rounds: K doubled, CEM with half the
+# iterations, a smaller elite set, K quartered (the levers table of the car_margin_agg models)
+RUNS="car_margin_agg_s0 car_margin_agg_s1 car_margin_agg_s2" ITER=3 OUT=levers_rounds.jsonl \
+  bash scripts/study_levers.sh samples=800 cem_iterations=2 elites=10 samples=100
