@@ -258,8 +258,9 @@ LEVER_GROUPS = {
                            "the value past the horizon on the run's 25 MPC episodes first",
     "levers_rounds.jsonl": "the best preset's models after two aggregation rounds (the "
                            "forks `car_margin_agg_s*`): with more data, is a smaller margin "
-                           "enough, and is the search (K, CEM's iterations and elites) what "
-                           "limits the return?",
+                           "enough?",
+    "levers_point.jsonl": "SafePointGoal1: the best preset's Point models (nearest reading, "
+                          "horizon 15, no margin) after one aggregation round",
 }
 
 

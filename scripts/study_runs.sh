@@ -216,10 +216,10 @@ for s in 1 2; do
 done
 wait
 # 18. Shielded exploration (thesis 1.6) for the random phase of the best preset: the
-# simulator's lookahead filters the held random actions. Iteration 1 only (the random
-# data and the model fitted on it); car_best_margin_s0's iteration 1 is the pair.
-run car_shield_random_s0 1 --env $CAR --preset best --cost-margin 0.03 --seed 0 --shield random
-# 19. The search itself on the models after two rounds: K doubled, CEM with half the
-# iterations, a smaller elite set, K quartered (the levers table of the car_margin_agg models)
-RUNS="car_margin_agg_s0 car_margin_agg_s1 car_margin_agg_s2" ITER=3 OUT=levers_rounds.jsonl \
-  bash scripts/study_levers.sh samples=800 cem_iterations=2 elites=10 samples=100
+# simulator's lookahead filters the held random actions (MPC unshielded), then one round
+# of MPC on the model fitted on those data; car_best_margin_s0 is the pair.
+run car_shield_random_s0 2 --env $CAR --preset best --cost-margin 0.03 --seed 0 --shield random
+# 19. Planner levers on the Point: its three preset models after one round (75,000 env
+# steps), unchanged and with the Car's margin (the two settings can run in parallel)
+RUNS="point_near_hold4_s0 point_near_hold4_s1 point_near_hold4_s2" ITER=2 \
+  OUT=levers_point.jsonl bash scripts/study_levers.sh "" cost_margin=0.03
