@@ -595,8 +595,8 @@ def _target_line(runs: list[Path], targets: dict[str, float] = TARGET_RETURN,
             "separate evaluation of the final model. A fork that changes nothing but the "
             "number of rounds is the same run continued, and stands in for its source. "
             "Hours are the run's own wall clock (a fork's include its source's), its "
-            "evaluation episodes included; the study ran two jobs at a time on the two "
-            "cores, one thread each.", "",
+            "evaluation episodes included; the study ran two or more jobs at a time on the "
+            "two cores, one thread each.", "",
             *lines, ""]
 
 
