@@ -258,7 +258,7 @@ LEVER_GROUPS = {
                            "the value past the horizon on the run's 25 MPC episodes first",
     "levers_rounds.jsonl": "the best preset's models after two aggregation rounds (the "
                            "forks `car_margin_agg_s*`): with more data, is a smaller margin "
-                           "enough?",
+                           "enough, and does less search (K, CEM's iterations) lose return?",
     "levers_point.jsonl": "SafePointGoal1: the best preset's Point models (nearest reading, "
                           "horizon 15, no margin) after one aggregation round",
 }

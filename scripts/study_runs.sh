@@ -223,3 +223,7 @@ run car_shield_random_s0 2 --env $CAR --preset best --cost-margin 0.03 --seed 0 
 # steps), unchanged and with the Car's margin (the two settings can run in parallel)
 RUNS="point_near_hold4_s0 point_near_hold4_s1 point_near_hold4_s2" ITER=2 \
   OUT=levers_point.jsonl bash scripts/study_levers.sh "" cost_margin=0.03
+# 20. The search on the models after two rounds: K halved, CEM with half the iterations
+# (the levers table of the car_margin_agg models; does less search lose return?)
+RUNS="car_margin_agg_s0 car_margin_agg_s1 car_margin_agg_s2" ITER=3 OUT=levers_rounds.jsonl \
+  bash scripts/study_levers.sh samples=200 cem_iterations=2
