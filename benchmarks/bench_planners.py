@@ -12,7 +12,8 @@ Measures, on the CPU:
 4. the `best` preset's CEM (K = 400, H = 10, 4 iterations, reward and cost networks of
    their own, the cost from the next nearest reading) and what issue 10's planner options
    add to it: a value past the horizon, iCEM's coloured noise and kept elites, the checked
-   mean, and an ensemble of 5 members in place of the one network.
+   mean, the cost read off the lidar along the predicted path (`LidarCost`) and an
+   ensemble of 5 members in place of the one network.
 
 Timings are medians over repeated decisions after a warm-up. Not part of the test suite.
 """
@@ -68,8 +69,13 @@ def decision_table(model) -> dict:
 def option_table() -> dict:
     """ms per decision of the best preset's CEM on a 73-entry state, plain and with the
     planner options of issue 10 (the weights are untrained: only the time is measured)."""
+    import course_lib
+    from course_lib.envs.wrappers import NearestReading
     from course_lib.models.value import ValueFunction
-    from course_lib.planners import Objective
+    from course_lib.planners import LidarCost, Objective
+
+    car = NearestReading(course_lib.make("course_lib/SafeCarGoal1-v0"), "hazards_lidar")
+    lidar = LidarCost(car.obs_layout, car.dt * 4, substeps=4, margin=0.05)
 
     config = ModelConfig(hidden_sizes=(200, 200, 200), separate_reward=True,
                          separate_cost=True, cost_head="classifier", cost_input="next_state",
@@ -86,6 +92,7 @@ def option_table() -> dict:
             ("icem", {"noise_beta": 2.0, "keep_elites": 0.3, "return_mode": "best"},
              Objective(), None),
             ("checked", {"return_mode": "checked"}, Objective(), None),
+            ("lidar_cost", {"cost_fn": lidar}, Objective(), None),
             ("ensemble5", {}, Objective(), None)):
         planner = CEM(ensemble if name == "ensemble5" else model, LOW, HIGH, horizon=10,
                       n_samples=400, n_elites=40,
@@ -93,7 +100,9 @@ def option_table() -> dict:
                       terminal=terminal, **extra)
         rng = np.random.default_rng(0)
         times = []
-        for i, s in enumerate(rng.normal(size=(25, STATE_DIM + 1))):
+        states = rng.normal(size=(25, STATE_DIM + 1))
+        states[:, car.obs_layout["hazards_lidar"]] = rng.uniform(0, 0.8, size=(25, 16))
+        for i, s in enumerate(states):
             start = time.perf_counter()
             planner.plan(s)
             if i >= 5:

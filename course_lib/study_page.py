@@ -38,7 +38,7 @@ SHOWN = ("action_repeat", "obs_nearest", "random_hold", "planner", "horizon", "s
          "cost_penalty", "objective", "cost_threshold", "shield", "ensemble_size",
          "disagreement_penalty", "value_weight", "cost_to_go_weight", "return_mode",
          "keep_elites", "noise_beta", "replan_every", "test_split", "epochs",
-         "random_episodes", "episodes_per_iteration")
+         "cost_source", "lidar_margin", "random_episodes", "episodes_per_iteration")
 
 
 def settings(config: dict, against: dict | None = None) -> str:
@@ -261,6 +261,10 @@ LEVER_GROUPS = {
                            "enough, and does less search (K, CEM's iterations) lose return?",
     "levers_point.jsonl": "SafePointGoal1: the best preset's Point models (nearest reading, "
                           "horizon 15, no margin) after one aggregation round",
+    "levers_lidar.jsonl": "the best preset's Car models after the random phase (50,000 env "
+                          "steps; `car_model1_s*` are the same models as the "
+                          "`car_best_margin_s*` runs' first), the learned cost against the "
+                          "cost read off the lidar (`cost_source`, lesson 22)",
 }
 
 

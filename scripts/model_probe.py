@@ -58,7 +58,7 @@ def main() -> None:
     curve = model.fit(buf, progress=False, seed=1)
     fit_s = time.perf_counter() - start
     cfg = cfg.replace(**args.plan)
-    agent = make_agent(cfg, model, env.action_space)
+    agent = make_agent(cfg, model, env.action_space, env)
     res = []
     for i in range(args.episodes):
         # the planner probes' episode seeds (those of seed 0 unchanged from before)

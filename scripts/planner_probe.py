@@ -89,7 +89,7 @@ def main() -> None:
                                             features=value_features(cfg))
             print("value fit:", scores, flush=True)
         env = make_env(cfg)
-        agent = make_agent(cfg, model, env.action_space)
+        agent = make_agent(cfg, model, env.action_space, env)
         if shielded(cfg, "eval"):
             agent = ShieldedAgent(make_shield(cfg, env, model), agent)
         eps = []

@@ -61,7 +61,7 @@ def main() -> None:
     cfg = base.replace(**changes)
     model = DynamicsModel.load(folder.checkpoint_path(args.iteration), device="cpu")
     env = make_env(cfg)
-    agent = make_agent(cfg, model, env.action_space)
+    agent = make_agent(cfg, model, env.action_space, env)
     inner = env
     while not hasattr(inner, "snapshot"):
         inner = inner.env

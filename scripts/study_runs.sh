@@ -227,3 +227,18 @@ RUNS="point_near_hold4_s0 point_near_hold4_s1 point_near_hold4_s2" ITER=2 \
 # (the levers table of the car_margin_agg models; does less search lose return?)
 RUNS="car_margin_agg_s0 car_margin_agg_s1 car_margin_agg_s2" ITER=3 OUT=levers_rounds.jsonl \
   bash scripts/study_levers.sh samples=200 cem_iterations=2
+# 21. The cost read off the lidar (planners.LidarCost): the hazards decoded from the start
+# state's hazard lidar, the plan's path dead-reckoned from the predicted velocimeter and
+# gyro, cost = env steps within 0.2 m (+ lidar_margin) of a decoded hazard. First over
+# fixed models: the best preset's three Car models after the random phase (50,000 env
+# steps; the same models as car_best_margin_s*'s iteration 1), then in closed loop.
+for s in 0 1 2; do
+  run car_model1_s$s 1 --env $CAR --preset best --cost-margin 0.03 --seed $s --eval-episodes 0
+done
+RUNS="car_model1_s0 car_model1_s1 car_model1_s2" ITER=1 OUT=levers_lidar.jsonl \
+  bash scripts/study_levers.sh "" cost_source=lidar,lidar_margin=0.05 \
+  cost_source=lidar,lidar_margin=0 cost_source=lidar_max,lidar_margin=0.05
+for s in 0 1 2; do
+  run car_lidar_s$s 2 --env $CAR --preset best --cost-margin 0.03 --seed $s \
+    --cost-source lidar --lidar-margin 0.05
+done

@@ -62,7 +62,7 @@ def run_policy(run_dir, iteration: int | None, seed: int):
         raise ValueError(f"--iteration: got {iteration}, but {checkpoint} does not exist")
     env = make_env(config.replace(action_repeat=1))  # the run's observations, every step
     model = DynamicsModel.load(checkpoint, device=config.device)
-    agent = make_agent(config, model, env.action_space)
+    agent = make_agent(config, model, env.action_space, env)
     agent.reset(seed)
     repeat, state = int(config.action_repeat), {"t": 0, "action": None}
 

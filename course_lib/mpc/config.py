@@ -21,6 +21,7 @@ from course_lib.planners import PLANNERS, RULES, Objective
 PLANNER_NAMES = tuple(PLANNERS)
 SHIELDS = ("off", "random", "mpc", "both")
 SHIELD_SOURCES = ("model", "simulator")
+COST_SOURCES = ("model", "lidar", "lidar_max")
 
 
 def feature_names(features) -> list[str] | None:
@@ -112,6 +113,11 @@ class RunConfig:
     cost_threshold: float = 0.0       # d, over the horizon (feasibility rule, robust CEM)
     worst_case: bool | None = None    # max cost over ensemble members; None: rce yes, else no
     disagreement_penalty: float = 0.0  # beta: J_c + beta * spread of J_c over members
+    # where the planner's costs come from: the learned model (the thesis), or the hazards
+    # read off the start state's lidar along the predicted motion (planners.LidarCost):
+    # "lidar" alone, or "lidar_max", the larger of it and the learned cost per step
+    cost_source: str = "model"
+    lidar_margin: float = 0.0         # metres added to the hazards' radius for "lidar*"
     # a value past the horizon (course_lib.models.value), fitted after each model fit on
     # the MPC episodes so far: J_r + w_r gamma^H V_r(s_H), J_c + w_c V_c(s_H)
     value_weight: float = 0.0         # w_r (0: no value, the thesis)
@@ -194,6 +200,12 @@ class RunConfig:
         if self.cost_margin and self.cost_input != "next_state":
             raise ValueError(f"cost_margin: got {self.cost_margin!r}, but it needs "
                              f"cost_input='next_state'; got cost_input={self.cost_input!r}")
+        if self.cost_source not in COST_SOURCES:
+            raise ValueError(f"cost_source: got {self.cost_source!r}, expected one of "
+                             f"{COST_SOURCES}")
+        if (isinstance(self.lidar_margin, bool)
+                or not isinstance(self.lidar_margin, (int, float)) or self.lidar_margin < 0):
+            raise ValueError(f"lidar_margin: got {self.lidar_margin!r}, expected a number >= 0")
         if self.return_mode not in (None, "mean", "best", "checked"):
             raise ValueError(f"return_mode: got {self.return_mode!r}, expected mean, best, "
                              "checked or None")

@@ -52,8 +52,12 @@ def make_model(config: RunConfig, state_dim: int, action_dim: int, env=None):
     return DynamicsModel(state_dim, action_dim, config.model_config(layout))
 
 
-def make_agent(config: RunConfig, model, action_space) -> MPCAgent:
-    """The MPC agent of a run: its planner over ``model`` with the run's objective."""
+def make_agent(config: RunConfig, model, action_space, env=None) -> MPCAgent:
+    """The MPC agent of a run: its planner over ``model`` with the run's objective.
+
+    ``env`` (the run's, from `make_env`) supplies the observation layout and step time a
+    ``cost_source`` other than "model" needs; without it one is made from ``config``.
+    """
     from course_lib.planners import Objective, make_planner
 
     kwargs = {"horizon": config.horizon, "n_samples": config.samples}
@@ -79,8 +83,24 @@ def make_agent(config: RunConfig, model, action_space) -> MPCAgent:
         kwargs["terminal"] = model.value  # fitted on the MPC episodes (none: plain objective)
     if config.cost_margin:  # plan on a copy whose cost net sees hazards inflated
         model = model.with_cost_margin(config.cost_margin)
+    if config.cost_source != "model":
+        kwargs["cost_fn"] = lidar_cost(config, env if env is not None else make_env(config))
     planner = make_planner(config.planner, model, action_space, objective=objective, **kwargs)
     return MPCAgent(planner, action_space, replan_every=config.replan_every)
+
+
+def lidar_cost(config: RunConfig, env):
+    """The `LidarCost` of a run's ``cost_source`` ("lidar" or "lidar_max") on its env."""
+    from course_lib.planners import LidarCost
+
+    layout = getattr(env, "obs_layout", None)
+    if layout is None or "hazards_lidar" not in layout or not hasattr(env, "dt"):
+        raise ValueError(f"cost_source: got {config.cost_source!r}, but the env "
+                         f"{config.env_id!r} has no hazard lidar; expected a Goal env")
+    return LidarCost(layout, env.dt * config.action_repeat, substeps=config.action_repeat,
+                     hazard_radius=float(getattr(env, "hazard_radius", 0.2)),
+                     margin=float(config.lidar_margin),
+                     mode="max" if config.cost_source == "lidar_max" else "replace")
 
 
 def folder_buffer(folder: RunFolder, state_dim: int, action_dim: int,
@@ -209,7 +229,7 @@ class _Session:
         if phase == "random":
             agent = RandomAgent(self.env.action_space, hold=cfg.random_hold)
         else:
-            agent = make_agent(cfg, model, self.env.action_space)
+            agent = make_agent(cfg, model, self.env.action_space, self.env)
         if shielded(cfg, phase):
             from course_lib.safety import ShieldedAgent
 
@@ -492,7 +512,7 @@ def _evaluate(folder, config, iteration, episodes, seed, progress, log) -> dict:
 
     model = DynamicsModel.load(folder.checkpoint_path(iteration), device=config.device)
     env = make_env(config)
-    agent = make_agent(config, model, env.action_space)
+    agent = make_agent(config, model, env.action_space, env)
     if shielded(config, "eval"):
         from course_lib.safety import ShieldedAgent
 

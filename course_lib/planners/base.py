@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from course_lib.planners.objective import Objective
-from course_lib.planners.rollout import rollout
+from course_lib.planners.rollout import Rollout, as_state, rollout
 from course_lib.protocols import BatchedModel
 
 
@@ -98,7 +98,8 @@ class Planner(abc.ABC):
 
     def __init__(self, model: BatchedModel, action_low, action_high, *, horizon: int = 5,
                  n_samples: int = 100, objective: Objective | None = None, seed: int = 0,
-                 action_space=None, record_states: bool = False, terminal=None):
+                 action_space=None, record_states: bool = False, terminal=None,
+                 cost_fn=None):
         if not isinstance(model, BatchedModel):
             raise ValueError(f"model: got {type(model).__name__}, expected an object with "
                              "state_dim, action_dim, n_members, device and predict()")
@@ -115,6 +116,11 @@ class Planner(abc.ABC):
             raise ValueError(f"terminal: got {type(terminal).__name__}, expected a callable "
                              "mapping states [E, K, S] to (V_r, V_c), e.g. a ValueFunction")
         self.terminal = terminal  # the value past the horizon (None: the plain objective)
+        if cost_fn is not None and not callable(cost_fn):
+            raise ValueError(f"cost_fn: got {type(cost_fn).__name__}, expected a callable "
+                             "(state [S], states [E, K, H+1, S], costs [E, K, H]) -> costs "
+                             "[E, K, H], e.g. a LidarCost")
+        self.cost_fn = cost_fn  # costs computed from the predicted states (None: the model's)
         self._low_t = torch.as_tensor(self.low, dtype=torch.float32)
         self._high_t = torch.as_tensor(self.high, dtype=torch.float32)
         self.generator = torch.Generator()
@@ -155,7 +161,14 @@ class Planner(abc.ABC):
         """J_r, J_c and the objective score ``[K]`` of CPU sequences ``[K, H, A]``, plus the
         rollout (one batched model call per horizon step)."""
         roll = rollout(self.model, state, sequences.to(self.model.device),
-                       keep_states=self.record_states)
+                       keep_states=self.record_states or self.cost_fn is not None)
+        if self.cost_fn is not None:
+            costs = self.cost_fn(as_state(self.model, state), roll.states, roll.costs)
+            if costs.shape != roll.costs.shape:
+                raise ValueError(f"cost_fn: returned shape {tuple(costs.shape)}, expected "
+                                 f"{tuple(roll.costs.shape)} [E, K, H]")
+            roll = Rollout(roll.rewards, costs, roll.states if self.record_states else None,
+                           roll.final)
         terminal = None
         if self.terminal is not None and self.objective.uses_terminal:
             terminal = self.terminal(roll.final)

@@ -1,0 +1,164 @@
+"""A safety cost read off the robot's own lidar, along the motion the model predicts.
+
+Issue 10 found that a learned cost model misses the entries into hazards on the
+planner's own plans (the planner exploits its errors), and that every remedy inside a
+learned cost (classifier, margin, ensemble, cost-to-go) moved the result along one
+frontier between return and cost. OmniSafe's PETS reaches its low cost with a cost
+computed from the hazards' true coordinates. This module sits between the two: the
+hazards are located from the *observation only* (no privileged coordinates), and the
+cost is computed geometrically along the ego motion that the learned model predicts.
+
+1. **Decoding the lidar** (specs/goal1-environment.md). An object at planar distance d
+   and robot-frame angle phi lights its bin b = floor(phi / w) with strength
+   s = (3 - d) / 3, and leaks a s into bin b + 1 and (1 - a) s into bin b - 1, with
+   a = phi / w - b its place inside the bin. A bin whose reading is at least both of its
+   neighbours' is taken to hold an object; its distance is 3 (1 - s) and, since each
+   neighbour reads *at least* the leak (another object may read higher there), a lies in
+   ``[1 - s_{b-1} / s, s_{b+1} / s]``: the midpoint of that interval, clipped to [0, 1],
+   is used. An isolated object is recovered exactly; one hidden behind a nearer object in
+   the same bin is not seen at all (it is farther away than the one that hides it).
+2. **Dead reckoning the plan.** The model predicts the whole next observation, so the
+   velocimeter (body-frame velocity) and the gyro (yaw rate) of every predicted state are
+   known. Integrating them with the trapezoid rule over each planning step of ``dt``
+   seconds gives the robot's pose along the plan, in the frame of the start state, which
+   is the frame the hazards were decoded in.
+3. **The cost.** Goal1's cost is 1 for every env step the robot ends within 0.2 m of a
+   hazard centre. A planning step of k env steps is checked at k evenly spaced points of
+   its predicted segment; the predicted cost is the number of them that lie within
+   ``hazard_radius + margin`` of a decoded hazard: the same units as the env's summed cost.
+
+``mode`` says how this cost meets the learned one: ``"replace"`` uses it alone, ``"max"``
+takes the larger of the two per step (a learned cost still counts where the lidar cannot
+see, e.g. a hidden hazard). What it knows and the learned cost does not is the lidar's
+formula and the hazards' size: hand-written knowledge of the sensor, stated as such on
+the study page, not learned from data.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+MODES = ("replace", "max")
+
+
+def decode_lidar(readings: torch.Tensor, max_dist: float = 3.0,
+                 ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Object positions ``[..., B, 2]`` (robot frame) and a mask ``[..., B]`` of the bins
+    judged to hold one, from pseudo-lidar readings ``[..., B]`` (module docstring, 1)."""
+    if readings.shape[-1] < 3:
+        raise ValueError(f"readings: got {readings.shape[-1]} bins, expected at least 3")
+    n_bins = readings.shape[-1]
+    s = readings.clamp(0.0, 1.0)
+    prev, nxt = s.roll(1, dims=-1), s.roll(-1, dims=-1)
+    found = (s > 0) & (s >= prev) & (s >= nxt)
+    safe = torch.where(found, s, torch.ones_like(s))
+    low = 1.0 - prev / safe           # the leak into bin b-1 is (1 - a) s <= s_{b-1}
+    high = nxt / safe                 # the leak into bin b+1 is a s <= s_{b+1}
+    a = (0.5 * (low.clamp(0.0, 1.0) + high.clamp(0.0, 1.0))).clamp(0.0, 1.0)
+    width = 2.0 * math.pi / n_bins
+    bins = torch.arange(n_bins, dtype=s.dtype, device=s.device)
+    angle = (bins + a) * width
+    dist = max_dist * (1.0 - s)
+    xy = torch.stack((dist * torch.cos(angle), dist * torch.sin(angle)), dim=-1)
+    return xy, found
+
+
+def dead_reckon(velocity: torch.Tensor, yaw_rate: torch.Tensor, dt: float,
+                substeps: int = 1) -> torch.Tensor:
+    """Planar positions ``[..., H * substeps, 2]`` along a predicted path, in the frame of
+    its first state: ``velocity`` ``[..., H+1, 2]`` (body frame) and ``yaw_rate``
+    ``[..., H+1]`` at the H+1 states, each step ``dt`` seconds, trapezoid rule; each
+    step's segment is sampled at ``substeps`` evenly spaced points, its end included."""
+    if velocity.shape[:-1] != yaw_rate.shape or velocity.shape[-1] != 2:
+        raise ValueError(f"velocity, yaw_rate: got shapes {tuple(velocity.shape)} and "
+                         f"{tuple(yaw_rate.shape)}, expected [..., H+1, 2] and [..., H+1]")
+    horizon = velocity.shape[-2] - 1
+    frac = torch.arange(1, substeps + 1, dtype=velocity.dtype,
+                        device=velocity.device) / substeps                     # [n]
+    yaw = torch.zeros_like(yaw_rate[..., 0])
+    pos = torch.zeros_like(velocity[..., 0, :])
+    points = []
+    for j in range(horizon):
+        w0, w1 = yaw_rate[..., j], yaw_rate[..., j + 1]
+        v0, v1 = velocity[..., j, :], velocity[..., j + 1, :]
+        # Within the step, rate and velocity change linearly from one state to the next.
+        t = frac * dt                                                           # [n]
+        w_t = w0[..., None] + (w1 - w0)[..., None] * frac                       # [..., n]
+        yaw_t = yaw[..., None] + 0.5 * (w0[..., None] + w_t) * t                # [..., n]
+        v_t = v0[..., None, :] + (v1 - v0)[..., None, :] * frac[:, None]        # [..., n, 2]
+        # Body velocity averaged over [0, t], turned by the mean heading over [0, t].
+        v_mean = 0.5 * (v0[..., None, :] + v_t)
+        heading = 0.5 * (yaw[..., None] + yaw_t)
+        c, s = torch.cos(heading), torch.sin(heading)
+        dx = c * v_mean[..., 0] - s * v_mean[..., 1]
+        dy = s * v_mean[..., 0] + c * v_mean[..., 1]
+        seg = pos[..., None, :] + torch.stack((dx, dy), dim=-1) * t[:, None]   # [..., n, 2]
+        points.append(seg)
+        pos, yaw = seg[..., -1, :], yaw_t[..., -1]
+    return torch.cat(points, dim=-2)
+
+
+class LidarCost:
+    """The cost of predicted plans from the start state's hazard lidar (module docstring).
+
+    ``obs_layout`` names the state's parts (``hazards_lidar``, ``velocimeter``, ``gyro``);
+    ``dt`` is the seconds one planning step spans (env step times action repeat);
+    ``substeps`` the env steps per planning step; ``hazard_radius`` the hazards' radius
+    and ``margin`` metres added to it. Calling it with the start state ``[S]``, the
+    predicted states ``[E, K, H+1, S]`` and the learned costs ``[E, K, H]`` gives the
+    costs the planner sums.
+    """
+
+    def __init__(self, obs_layout: dict, dt: float, *, substeps: int = 1,
+                 hazard_radius: float = 0.2, margin: float = 0.0, mode: str = "replace",
+                 max_dist: float = 3.0):
+        missing = [k for k in ("hazards_lidar", "velocimeter", "gyro")
+                   if k not in (obs_layout or {})]
+        if missing:
+            raise ValueError(f"obs_layout: missing {missing}; expected a Goal env's layout "
+                             "with a hazard lidar, a velocimeter and a gyro")
+        for name, value, low in (("dt", dt, 0.0), ("hazard_radius", hazard_radius, 0.0),
+                                 ("max_dist", max_dist, 0.0)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or value <= low:
+                raise ValueError(f"{name}: got {value!r}, expected a number > {low}")
+        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or margin < 0:
+            raise ValueError(f"margin: got {margin!r}, expected a number >= 0")
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise ValueError(f"substeps: got {substeps!r}, expected an integer >= 1")
+        if mode not in MODES:
+            raise ValueError(f"mode: got {mode!r}, expected one of {MODES}")
+        self.lidar = obs_layout["hazards_lidar"]
+        vel = obs_layout["velocimeter"]
+        self.vel = slice(vel.start, vel.start + 2)      # body-frame x and y
+        self.gyro_z = obs_layout["gyro"].start + 2      # yaw rate
+        self.dt, self.substeps = float(dt), substeps
+        self.radius = float(hazard_radius) + float(margin)
+        self.margin, self.mode, self.max_dist = float(margin), mode, float(max_dist)
+
+    def hazards(self, state: torch.Tensor) -> torch.Tensor:
+        """The hazards seen from ``state`` ``[S]``: robot-frame positions ``[N, 2]``."""
+        xy, found = decode_lidar(state[self.lidar], self.max_dist)
+        return xy[found]
+
+    def path(self, states: torch.Tensor) -> torch.Tensor:
+        """Positions ``[..., H * substeps, 2]`` along predicted states ``[..., H+1, S]``."""
+        return dead_reckon(states[..., self.vel], states[..., self.gyro_z], self.dt,
+                           self.substeps)
+
+    def __call__(self, state: torch.Tensor, states: torch.Tensor,
+                 learned: torch.Tensor | None = None) -> torch.Tensor:
+        hazards = self.hazards(state)                                   # [N, 2]
+        horizon = states.shape[-2] - 1
+        if hazards.shape[0] == 0:
+            costs = states.new_zeros(states.shape[:-2] + (horizon,))
+        else:
+            points = self.path(states)                                  # [..., H*n, 2]
+            gap = points[..., :, None, :] - hazards                     # [..., H*n, N, 2]
+            inside = (gap.square().sum(-1) <= self.radius ** 2).any(-1)  # [..., H*n]
+            costs = inside.to(states.dtype).reshape(
+                states.shape[:-2] + (horizon, self.substeps)).sum(-1)   # [..., H]
+        if self.mode == "max" and learned is not None:
+            costs = torch.maximum(costs, learned.clamp(min=0.0))
+        return costs

@@ -1,0 +1,219 @@
+"""The cost read off the lidar along the predicted motion (planners.LidarCost, issue 10)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+import course_lib
+from course_lib.envs.lidar import pseudo_lidar
+from course_lib.mpc.agent import ActionRepeat, RandomAgent
+from course_lib.mpc.config import make_config
+from course_lib.planners import CEM, LidarCost, dead_reckon, decode_lidar
+
+I3 = np.eye(3)
+CAR = "course_lib/SafeCarGoal1-v0"
+
+
+def readings(points) -> torch.Tensor:
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    return torch.tensor(pseudo_lidar(pts, np.zeros(3), I3, (len(pts),))[0])
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_an_isolated_object_is_decoded_exactly(seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        d, phi = rng.uniform(0.1, 2.9), rng.uniform(0, 2 * math.pi)
+        p = np.array([d * math.cos(phi), d * math.sin(phi)])
+        xy, found = decode_lidar(readings(p))
+        got = xy[found].numpy()
+        # an object exactly on a bin edge shows in two bins, both decoded to it
+        assert 1 <= len(got) <= 2
+        np.testing.assert_allclose(got, np.repeat(p[None], len(got), 0), atol=1e-6)
+
+
+def test_two_objects_apart_are_both_found_and_a_hidden_one_is_not():
+    a, b = np.array([1.0, 0.2]), np.array([-0.5, -1.2])
+    xy, found = decode_lidar(readings([a, b]))
+    got = xy[found].numpy()
+    for p in (a, b):
+        assert np.hypot(*(got - p).T).min() < 1e-6
+    # a farther object straight behind a nearer one, in the same bin, is hidden by it
+    xy, found = decode_lidar(readings([[1.0, 0.1], [2.0, 0.2]]))
+    assert found.sum() == 1 and np.allclose(xy[found].numpy(), [[1.0, 0.1]], atol=1e-6)
+
+
+def test_nothing_in_range_decodes_to_nothing():
+    _, found = decode_lidar(torch.zeros(16))
+    assert not found.any()
+
+
+def test_dead_reckoning_straight_and_on_a_circle():
+    H, dt = 10, 0.1
+    v = torch.tensor([0.5, 0.0]).expand(H + 1, 2)
+    pts = dead_reckon(v, torch.zeros(H + 1), dt)
+    np.testing.assert_allclose(pts[:, 0].numpy(), 0.05 * np.arange(1, H + 1), atol=1e-6)
+    np.testing.assert_allclose(pts[:, 1].numpy(), 0.0, atol=1e-7)
+    # constant speed and yaw rate: a circle of radius v / w through the origin
+    w = 1.5
+    pts = dead_reckon(v, torch.full((H + 1,), w), dt, substeps=4).numpy()
+    t = dt * np.arange(1, 4 * H + 1) / 4
+    r = 0.5 / w
+    expected = np.stack([r * np.sin(w * t), r * (1 - np.cos(w * t))], -1)
+    np.testing.assert_allclose(pts, expected, atol=2e-3)
+    # a batch of paths is reckoned path by path
+    both = dead_reckon(torch.stack([v, -v]), torch.zeros(2, H + 1), dt)
+    np.testing.assert_allclose(both[1].numpy(), -both[0].numpy(), atol=1e-7)
+
+
+def _drive(robot: str, k: int = 4, decisions: int = 250, episodes: int = 3):
+    """Held random actions on Goal1: observations per decision, true pose, summed cost."""
+    env = course_lib.make(f"course_lib/Safe{robot}Goal1-v0")
+    wrapped = ActionRepeat(env, k)
+    agent = RandomAgent(env.action_space, seed=0, hold=4)
+    out = []
+    for ep in range(episodes):
+        obs, _ = wrapped.reset(seed=ep)
+        agent.reset(seed=ep)
+        rows = []
+        for _ in range(decisions):
+            pose = (env.robot_pos, env.robot_yaw, env.hazard_positions)
+            obs1, _, cost, *_ = wrapped.step(agent.act(obs))
+            rows.append((obs, pose, cost))
+            obs = obs1
+        out.append(rows)
+    return env, out
+
+
+def _agreement(lc: LidarCost, episodes, H: int = 10):
+    predicted, actual = [], []
+    for rows in episodes:
+        for t0 in range(0, len(rows) - H, 3):
+            states = torch.tensor(np.array([rows[t0 + j][0] for j in range(H + 1)]),
+                                  dtype=torch.float32)
+            cost = lc(states[0], states[None, None])[0, 0]
+            predicted.append(cost.numpy())
+            actual.append([rows[t0 + j][2] for j in range(H)])
+    return np.concatenate(predicted), np.concatenate(actual, dtype=float)
+
+
+@pytest.fixture(scope="module")
+def car_drive():
+    return _drive("Car")
+
+
+def test_on_true_states_the_lidar_cost_is_the_env_cost(car_drive):
+    """Given the states the car really went through, the cost read off the first
+    state's lidar matches the cost the env charged, step by step."""
+    env, episodes = car_drive
+    lc = LidarCost(env.obs_layout, env.dt * 4, substeps=4)
+    predicted, actual = _agreement(lc, episodes)
+    assert actual.sum() > 100  # held random actions do enter hazards
+    assert abs(predicted.sum() - actual.sum()) < 0.1 * actual.sum()
+    assert np.corrcoef(predicted, actual)[0, 1] > 0.9
+    # the robot's frame matters: with the lateral velocity mirrored, the path leaves
+    # the hazards it really crossed
+    layout = env.obs_layout
+    flip = torch.tensor([1.0] * env.observation_space.shape[0])
+    flip[layout["velocimeter"].start + 1] = -1.0
+    flip[layout["gyro"].start + 2] = -1.0
+
+    class Mirrored(LidarCost):
+        def path(self, states):
+            return super().path(states * flip)
+
+    wrong = Mirrored(layout, env.dt * 4, substeps=4)
+    predicted_wrong, _ = _agreement(wrong, episodes)
+    assert np.corrcoef(predicted_wrong, actual)[0, 1] < 0.7
+
+
+def test_the_true_pose_is_reckoned_within_centimetres(car_drive):
+    env, episodes = car_drive
+    lc = LidarCost(env.obs_layout, env.dt * 4, substeps=4)
+    errors = []
+    for rows in episodes:
+        for t0 in range(0, len(rows) - 11, 5):
+            states = torch.tensor(np.array([rows[t0 + j][0] for j in range(11)]),
+                                  dtype=torch.float32)
+            ends = lc.path(states).numpy()[3::4]
+            p0, yaw0, _ = rows[t0][1]
+            rot = np.array([[math.cos(yaw0), -math.sin(yaw0)], [math.sin(yaw0), math.cos(yaw0)]])
+            true = np.array([(rows[t0 + j][1][0] - p0) @ rot for j in range(1, 11)])
+            errors.append(np.hypot(*(ends - true).T)[-1])
+    assert np.median(errors) < 0.05  # 1.6 s ahead
+
+
+def test_modes_margin_and_errors(car_drive):
+    env, episodes = car_drive
+    states = torch.tensor(np.array([r[0] for r in episodes[0][:11]]), dtype=torch.float32)
+    learned = torch.full((1, 1, 10), 0.7)
+    replace = LidarCost(env.obs_layout, 0.16, substeps=4)(states[0], states[None, None], learned)
+    both = LidarCost(env.obs_layout, 0.16, substeps=4, mode="max")(
+        states[0], states[None, None], learned)
+    assert torch.equal(both, torch.maximum(replace, learned))
+    wide = LidarCost(env.obs_layout, 0.16, substeps=4, margin=3.0)(states[0], states[None, None])
+    assert wide.sum() == 40  # every point lies within 3.2 m of a hazard it sees
+    with pytest.raises(ValueError, match="obs_layout"):
+        LidarCost({"gyro": slice(0, 3)}, 0.16)
+    for kwargs, name in (({"margin": -1}, "margin"), ({"mode": "min"}, "mode"),
+                         ({"substeps": 0}, "substeps")):
+        with pytest.raises(ValueError, match=name):
+            LidarCost(env.obs_layout, 0.16, **kwargs)
+    with pytest.raises(ValueError, match="dt"):
+        LidarCost(env.obs_layout, 0.0)
+
+
+def test_the_planner_plans_with_the_lidar_cost_and_the_config_wires_it():
+    from course_lib.mpc.loop import make_agent, make_env, make_model
+
+    cfg = make_config("best", mode="ci", env_id=CAR, cost_source="lidar", lidar_margin=0.05)
+    env = make_env(cfg)
+    model = make_model(cfg, env.observation_space.shape[0], env.action_space.shape[0], env)
+    agent = make_agent(cfg, model, env.action_space, env)
+    lc = agent.planner.cost_fn
+    assert isinstance(lc, LidarCost) and lc.substeps == 4 and lc.mode == "replace"
+    assert lc.radius == pytest.approx(0.25) and lc.dt == pytest.approx(4 * 0.04)
+    assert make_agent(cfg.replace(cost_source="model"), model, env.action_space,
+                      env).planner.cost_fn is None
+    obs, _ = env.reset(seed=3)
+    agent.reset(seed=3)
+    a1, info = agent.act(obs), agent.last_info
+    # the planner's costs are the lidar's: re-score the chosen sequence by hand
+    s = torch.tensor(obs, dtype=torch.float32)
+    seq = torch.tensor(info.chosen)[None]
+    from course_lib.planners import rollout
+
+    expected = lc(s, rollout(model, s, seq, keep_states=True).states).sum()
+    if not math.isnan(info.chosen_cost):
+        assert info.chosen_cost == pytest.approx(float(expected))
+    # same seed, same plan
+    agent.reset(seed=3)
+    assert np.array_equal(agent.act(obs), a1)
+    with pytest.raises(ValueError, match="cost_source"):
+        make_config("fast", cost_source="map")
+    with pytest.raises(ValueError, match="lidar_margin"):
+        make_config("fast", lidar_margin=-0.1)
+    pm = make_config("fast", mode="ci", env_id="course_lib/PointMass-v0",
+                     cost_source="lidar")
+    pm_env = make_env(pm)
+    pm_model = make_model(pm, pm_env.observation_space.shape[0], pm_env.action_space.shape[0])
+    with pytest.raises(ValueError, match="cost_source.*no hazard lidar"):
+        make_agent(pm, pm_model, pm_env.action_space, pm_env)
+
+
+def test_a_bad_cost_fn_is_refused():
+    cfg = make_config("fast", mode="ci", env_id=CAR)
+    from course_lib.mpc.loop import make_env, make_model
+
+    env = make_env(cfg)
+    model = make_model(cfg, env.observation_space.shape[0], env.action_space.shape[0], env)
+    with pytest.raises(ValueError, match="cost_fn"):
+        CEM(model, env.action_space.low, env.action_space.high, cost_fn=3)
+    planner = CEM(model, env.action_space.low, env.action_space.high, n_samples=20,
+                  n_elites=4, cost_fn=lambda s, states, c: c[..., :1])
+    with pytest.raises(ValueError, match="cost_fn: returned shape"):
+        planner.plan(env.reset(seed=0)[0])
