@@ -265,6 +265,14 @@ LEVER_GROUPS = {
                           "steps; `car_model1_s*` are the same models as the "
                           "`car_best_margin_s*` runs' first), the learned cost against the "
                           "cost read off the lidar (`cost_source`, lesson 22)",
+    "levers_lidar_rounds.jsonl": "the lidar-cost Car model of `car_lidar_s2` after one "
+                                 "aggregation round (it drove at cost 0 and less return "
+                                 "than after the random phase): is the 5 cm margin too "
+                                 "much?",
+    "levers_point_lidar.jsonl": "SafePointGoal1: the lidar-cost Point model of "
+                                "`point_lidar_s0` after one aggregation round; "
+                                "`cost_penalty=0` ignores the cost, so it shows what the "
+                                "model and planner reach without the hazards",
 }
 
 
@@ -501,13 +509,25 @@ def _kv(d: dict) -> str:
 
 
 def _is_best(config: dict, mode: str = "interactive") -> bool:
-    """Whether a run used the ``best`` preset's settings (budgets and evaluation aside)."""
+    """Whether a run was started with the ``best`` preset's settings and number of rounds
+    (the sizes of the random phase and of a round, and the evaluation, aside)."""
     ref = make_config("best", mode=mode, env_id=config.get("env_id",
                                                                     RunConfig.env_id)).to_dict()
     full = RunConfig.from_dict({k: v for k, v in config.items()
                                 if k in RunConfig.__dataclass_fields__}).to_dict()
-    keys = set(SHOWN) - {"random_episodes", "episodes_per_iteration"}
+    keys = (set(SHOWN) - {"random_episodes", "episodes_per_iteration"}) | {"iterations"}
     return all(full[k] == ref[k] for k in keys) and full["env_id"] == ref["env_id"]
+
+
+def _preset_config(run: Path) -> dict:
+    """A run's config as the preset check sees it: a fork that continues its source
+    unchanged counts with its source's number of rounds (it is that run, continued)."""
+    config = json.loads((run / "config.json").read_text())
+    source = continued_from(run)
+    if source is not None and (run.parent / source / "config.json").exists():
+        config = {**config, "iterations": json.loads(
+            (run.parent / source / "config.json").read_text()).get("iterations")}
+    return config
 
 
 def fork_record(run: Path) -> dict | None:
@@ -533,7 +553,7 @@ def _target_line(runs: list[Path], targets: dict[str, float] = TARGET_RETURN,
     # a fork with changes is a paired probe, not a new run; one without continues its
     # source, and then stands in for it (its rounds include the source's)
     source = {r: continued_from(r) for r in runs}
-    best = [r for r in runs if _is_best(json.loads((r / "config.json").read_text()), mode)
+    best = [r for r in runs if _is_best(_preset_config(r), mode)
             and (fork_record(r) is None or source[r])]
     continued = {source[r] for r in best if source[r]}
     best = [r for r in best if r.name not in continued]
@@ -588,16 +608,19 @@ def _target_line(runs: list[Path], targets: dict[str, float] = TARGET_RETURN,
                      f"{seed_means['goals'].mean():.1f} ± {seed_means['goals'].std():.1f} "
                      "(mean of the seeds' means ± their spread), after at most "
                      f"{max(st for _, st in items):,} env steps.")
-    now = {env_id.split("/")[-1]: settings(make_config("best", mode="interactive",
-                                                       env_id=env_id).to_dict())
-           for env_id in targets}
+    now = {}
+    for env_id in targets:
+        preset = make_config("best", mode="interactive", env_id=env_id).to_dict()
+        now[env_id.split("/")[-1]] = f"{settings(preset)}, iterations={preset['iterations']}"
     return ["### The `best` preset against the target", "",
             "The preset as it is now, as the settings that differ from `fast`: "
             + "; ".join(f"{name}: {text}" for name, text in now.items()) + ".", "",
-            "Runs with the `best` preset's settings (their budgets and evaluation counts may "
-            "be smaller); the last iteration's evaluation episodes and, where run, the "
-            "separate evaluation of the final model. A fork that changes nothing but the "
-            "number of rounds is the same run continued, and stands in for its source. "
+            "Runs started with the `best` preset's settings and number of rounds (the sizes "
+            "of the random phase and of a round, and the evaluation counts, may be smaller); "
+            "the last iteration's evaluation episodes and, where run, the separate "
+            "evaluation of the final model. A fork that changes nothing but the number of "
+            "rounds is the same run continued: it stands in for its source, with all its "
+            "rounds. "
             "Hours are the run's own wall clock (a fork's include its source's), its "
             "evaluation episodes included; the study ran two or more jobs at a time on the "
             "two cores, one thread each.", "",

@@ -236,9 +236,28 @@ for s in 0 1 2; do
   run car_model1_s$s 1 --env $CAR --preset best --cost-margin 0.03 --seed $s --eval-episodes 0
 done
 RUNS="car_model1_s0 car_model1_s1 car_model1_s2" ITER=1 OUT=levers_lidar.jsonl \
-  bash scripts/study_levers.sh "" cost_source=lidar,lidar_margin=0.05 \
+  bash scripts/study_levers.sh "" cost_source=lidar,lidar_margin=0.05
+# on seed 0 only: no margin, and the larger of the lidar's and the learned cost
+RUNS="car_model1_s0" ITER=1 OUT=levers_lidar.jsonl bash scripts/study_levers.sh \
   cost_source=lidar,lidar_margin=0 cost_source=lidar_max,lidar_margin=0.05
+# closed loop: the preset now (Car), and the same cost on the Point (car_best_margin_s*
+# and point_near_hold4_s* are the pairs: the same random phase and first model)
 for s in 0 1 2; do
   run car_lidar_s$s 2 --env $CAR --preset best --cost-margin 0.03 --seed $s \
     --cost-source lidar --lidar-margin 0.05
 done
+run point_lidar_s0 2 --env course_lib/SafePointGoal1-v0 --preset best --cost-margin 0 --seed 0 \
+  --cost-source lidar --lidar-margin 0.05
+# the Point's two other seeds, first model only (point_near_hold4_s1/_s2 are the pairs)
+for s in 1 2; do
+  run point_lidar_s$s 1 --env course_lib/SafePointGoal1-v0 --preset best --cost-margin 0 --seed $s
+done
+# 22. The best preset as it now is on the Car (the lidar's cost, the random phase only):
+# the first iteration of car_lidar_s* played again by the preset itself
+for s in 0 1 2; do run car_best_lidar_s$s 1 --env $CAR --preset best --seed $s; done
+# ... and two probes of the closed-loop models: the Point's without its cost (does the
+# cost limit its return?), and the Car's seed 2, which drove its evaluation at cost 0
+RUNS="point_lidar_s0" ITER=2 OUT=levers_point_lidar.jsonl bash scripts/study_levers.sh \
+  "" cost_penalty=0
+RUNS="car_lidar_s2" ITER=2 OUT=levers_lidar_rounds.jsonl bash scripts/study_levers.sh \
+  "" lidar_margin=0.025

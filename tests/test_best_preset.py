@@ -61,14 +61,17 @@ def test_best_preset_is_a_preset_with_its_levers():
     # random actions held for 4 decisions
     assert (cfg.obs_nearest, cfg.cost_input, cfg.cost_features, cfg.random_hold) == (
         "hazards_lidar", "next_state", "hazards_nearest", 4)
-    assert cfg.cost_margin == 0.03  # the Car plans with its hazards inflated
+    assert cfg.cost_margin == 0.03  # the learned cost judges hazards inflated ...
+    # ... but the Car plans with the cost read off its lidar, hazards 5 cm wider
+    assert (cfg.cost_source, cfg.lidar_margin) == ("lidar", 0.05)
+    assert make_config("best", mode="interactive", env_id=PM).cost_source == "model"
     # 50 random episodes and rounds of 25 MPC episodes, within the target's 200,000 steps
     steps = 1000 * (cfg.random_episodes + (cfg.iterations - 1) * cfg.episodes_per_iteration)
     assert steps <= 200_000
     # the Point looks further ahead and has the same levers; the thesis preset is untouched
     point = make_config("best", mode="interactive", env_id="course_lib/SafePointGoal1-v0")
-    assert (point.horizon, point.obs_nearest, point.cost_features) == (
-        15, "hazards_lidar", "hazards_nearest")
+    assert (point.horizon, point.obs_nearest, point.cost_features, point.cost_source) == (
+        15, "hazards_lidar", "hazards_nearest", "lidar")
     assert PRESETS["thesis"] == {}
     # elsewhere (the point mass: no lidar) the preset keeps the plain state
     assert make_config("best", mode="interactive", env_id=PM).obs_nearest is None
@@ -78,7 +81,7 @@ def test_best_preset_runs_on_the_car(tmp_path):
     """CI-sized: the Goal1 refinements build a run whose cost net reads only the nearest
     reading, and the loop goes through random, fit, MPC and evaluation."""
     cfg = make_config("best", mode="ci", env_id="course_lib/SafeCarGoal1-v0", threads=1,
-                      verbose=False)
+                      verbose=False, iterations=2)  # the preset stops after one: add a round
     result = train(cfg, out=tmp_path / "car")
     phases = {r["phase"] for r in result.rows}
     assert phases == {"random", "mpc", "eval"}, phases

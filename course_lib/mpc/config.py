@@ -321,13 +321,23 @@ PRESETS["best"] = {
 # 25 minutes a run on 2 cores): a second was no better on the one seed that had it.
 _NEAREST = {"obs_nearest": "hazards_lidar", "random_hold": 4, "cost_input": "next_state",
             "cost_features": "hazards_nearest", "iterations": 2}
-# On the Car the planner also judges every predicted reading 0.03 higher (hazards
-# inflated by 9 cm): the entries left were plans the model predicted to pass just outside.
+# On the Car the planner takes its costs from the lidar (cost_source="lidar", lesson 22
+# of the study): the hazards decoded from the observation, the plan's path dead-reckoned
+# from the predicted velocimeter and gyro, hazards 5 cm wider. The learned cost is still
+# fitted (with cost_source="model" it plans with every predicted reading 0.03 higher,
+# the study's earlier best): with it the car stalled in front of hazards it had no need
+# to fear. With this cost the model fitted on the random phase is already the best one
+# measured (an aggregation round kept the cost at 0 and lowered the return on two of
+# three seeds), so the Car stops there: 50,000 env steps, about 10 minutes.
 ENV_REFINEMENTS: dict[str, dict[str, dict]] = {
     "best": {
-        "course_lib/SafeCarGoal1-v0": {**_NEAREST, "cost_margin": 0.03},
-        # the Point turns slowly: look further ahead (issue 10's note: H = 15)
-        "course_lib/SafePointGoal1-v0": {**_NEAREST, "horizon": 15},
+        "course_lib/SafeCarGoal1-v0": {**_NEAREST, "cost_margin": 0.03, "cost_source": "lidar",
+                                       "lidar_margin": 0.05, "iterations": 1},
+        # the Point turns slowly: look further ahead (issue 10's note: H = 15); the lidar's
+        # cost as on the Car (an eighth of the learned cost's at equal return, lesson 22;
+        # the cost is not what limits its return: without any it reaches 10.7)
+        "course_lib/SafePointGoal1-v0": {**_NEAREST, "horizon": 15, "cost_source": "lidar",
+                                         "lidar_margin": 0.05},
         "course_lib/SafePointGoal0-v0": {"horizon": 15},
     },
 }
