@@ -264,7 +264,8 @@ LEVER_GROUPS = {
     "levers_lidar.jsonl": "the best preset's Car models after the random phase (50,000 env "
                           "steps; `car_model1_s*` are the same models as the "
                           "`car_best_margin_s*` runs' first), the learned cost against the "
-                          "cost read off the lidar (`cost_source`, lesson 22)",
+                          "cost read off the lidar (`cost_source`, lesson 22); the row "
+                          "'none' plans with the learned cost, as the earlier preset did",
     "levers_lidar_rounds.jsonl": "the lidar-cost Car model of `car_lidar_s2` after one "
                                  "aggregation round (it drove at cost 0 and less return "
                                  "than after the random phase): is the 5 cm margin too "
@@ -559,7 +560,7 @@ def _target_line(runs: list[Path], targets: dict[str, float] = TARGET_RETURN,
     best = [r for r in best if r.name not in continued]
     if not best:
         return []
-    lines, per_env = [], {}
+    lines, per_env, hours_of = [], {}, {}
     for run in best:
         name = (f"`{run.name}` (`{source[run]}` continued unchanged)" if source[run]
                 else f"`{run.name}`")
@@ -586,6 +587,7 @@ def _target_line(runs: list[Path], targets: dict[str, float] = TARGET_RETURN,
         if goal is None:
             continue
         per_env.setdefault(env_id, []).append((m, steps))  # finished runs only
+        hours_of.setdefault(env_id, []).append(hours)
         met = (m["ep_return"] >= goal and m["ep_cost"] <= TARGET_COST and steps <= TARGET_STEPS
                and hours <= TARGET_HOURS)
         lines.append(f"* {name} ({env_id.split('/')[-1]}): return {m['ep_return']:.2f}, "
@@ -607,7 +609,12 @@ def _target_line(runs: list[Path], targets: dict[str, float] = TARGET_RETURN,
                      f"{seed_means['ep_cost'].std():.1f}, goals "
                      f"{seed_means['goals'].mean():.1f} ± {seed_means['goals'].std():.1f} "
                      "(mean of the seeds' means ± their spread), after at most "
-                     f"{max(st for _, st in items):,} env steps.")
+                     f"{max(st for _, st in items):,} env steps. Target on the seeds' "
+                     "mean: " + ("met" if seed_means["ep_return"].mean() >= targets[env_id]
+                                 and seed_means["ep_cost"].mean() <= TARGET_COST
+                                 and max(st for _, st in items) <= TARGET_STEPS
+                                 and all(h <= TARGET_HOURS for h in hours_of[env_id])
+                                 else "not met") + ".")
     now = {}
     for env_id in targets:
         preset = make_config("best", mode="interactive", env_id=env_id).to_dict()

@@ -328,7 +328,7 @@ _NEAREST = {"obs_nearest": "hazards_lidar", "random_hold": 4, "cost_input": "nex
 # the study's earlier best): with it the car stalled in front of hazards it had no need
 # to fear. With this cost the model fitted on the random phase is already the best one
 # measured (an aggregation round kept the cost at 0 and lowered the return on two of
-# three seeds), so the Car stops there: 50,000 env steps, about 10 minutes.
+# three seeds), so the Car stops there: 50,000 env steps, about 7 minutes.
 ENV_REFINEMENTS: dict[str, dict[str, dict]] = {
     "best": {
         "course_lib/SafeCarGoal1-v0": {**_NEAREST, "cost_margin": 0.03, "cost_source": "lidar",
