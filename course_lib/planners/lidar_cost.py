@@ -15,8 +15,8 @@ cost is computed geometrically along the ego motion that the learned model predi
    neighbours' is taken to hold an object; its distance is 3 (1 - s) and, since each
    neighbour reads *at least* the leak (another object may read higher there), a lies in
    ``[1 - s_{b-1} / s, s_{b+1} / s]``: the midpoint of that interval, clipped to [0, 1],
-   is used. An isolated object is recovered exactly; one hidden behind a nearer object in
-   the same bin is not seen at all (it is farther away than the one that hides it).
+   is used. An isolated object is recovered exactly; one hidden by a nearer object in its
+   bin or the next is not seen at all (it is farther away than the one that hides it).
 2. **Dead reckoning the plan.** The model predicts the whole next observation, so the
    velocimeter (body-frame velocity) and the gyro (yaw rate) of every predicted state are
    known. Integrating them with the trapezoid rule over each planning step of ``dt``
