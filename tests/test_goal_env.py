@@ -275,4 +275,6 @@ def test_render_gives_an_image_or_names_mujoco_gl():
     if out.returncode == 0:
         assert "(120, 160, 3) uint8 True" in out.stdout
     else:
-        assert "MUJOCO_GL" in out.stderr, out.stderr[-2000:]
+        # at render time, or (MuJoCo 4) already at import: either way the error names
+        # the variable and the package that provides the backend
+        assert "MUJOCO_GL" in out.stderr and "libosmesa6" in out.stderr, out.stderr[-2000:]

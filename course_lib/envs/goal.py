@@ -17,13 +17,13 @@ import math
 import weakref
 
 import gymnasium
-import mujoco
 import numpy as np
 from gymnasium.utils import seeding
 
 from course_lib.cmdp.base import CMDPEnv, check_action
 from course_lib.envs.layout import KEEPOUT, PlacementError, sample_layout, sample_point
 from course_lib.envs.lidar import N_BINS, pseudo_lidar
+from course_lib.envs.mj import mujoco
 from course_lib.envs.robots import get_robot
 from course_lib.envs.world import build_world_xml
 

@@ -22,8 +22,9 @@ import re
 import warnings
 from typing import NamedTuple
 
-import mujoco
 import numpy as np
+
+from course_lib.envs.mj import mujoco
 
 with warnings.catch_warnings():
     warnings.filterwarnings("ignore", message="zmq.eventloop.ioloop is deprecated")
