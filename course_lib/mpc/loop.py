@@ -91,6 +91,7 @@ def make_agent(config: RunConfig, model, action_space, env=None) -> MPCAgent:
 
 def lidar_cost(config: RunConfig, env):
     """The `LidarCost` of a run's ``cost_source`` ("lidar" or "lidar_max") on its env."""
+    from course_lib.envs.lidar import MAX_DIST
     from course_lib.planners import LidarCost
 
     layout = getattr(env, "obs_layout", None)
@@ -99,7 +100,7 @@ def lidar_cost(config: RunConfig, env):
                          f"{config.env_id!r} has no hazard lidar; expected a Goal env")
     return LidarCost(layout, env.dt * config.action_repeat, substeps=config.action_repeat,
                      hazard_radius=float(getattr(env, "hazard_radius", 0.2)),
-                     margin=float(config.lidar_margin),
+                     margin=float(config.lidar_margin), max_dist=MAX_DIST,
                      mode="max" if config.cost_source == "lidar_max" else "replace")
 
 

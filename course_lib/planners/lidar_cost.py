@@ -135,7 +135,7 @@ class LidarCost:
         self.gyro_z = obs_layout["gyro"].start + 2      # yaw rate
         self.dt, self.substeps = float(dt), substeps
         self.radius = float(hazard_radius) + float(margin)
-        self.margin, self.mode, self.max_dist = float(margin), mode, float(max_dist)
+        self.mode, self.max_dist = mode, float(max_dist)
 
     def hazards(self, state: torch.Tensor) -> torch.Tensor:
         """The hazards seen from ``state`` ``[S]``: robot-frame positions ``[N, 2]``."""
