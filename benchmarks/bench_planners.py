@@ -12,8 +12,8 @@ Measures, on the CPU:
 4. the `best` preset's CEM (K = 400, H = 10, 4 iterations, reward and cost networks of
    their own, the cost from the next nearest reading) and what issue 10's planner options
    add to it: a value past the horizon, iCEM's coloured noise and kept elites, the checked
-   mean, the cost read off the lidar along the predicted path (`LidarCost`) and an
-   ensemble of 5 members in place of the one network.
+   mean, the cost read off the lidar along the predicted path (`LidarCost`), that cost
+   and the reward read off the goal lidar (`LidarReward`) together, and an ensemble of 5 members in place of the one network.
 
 Timings are medians over repeated decisions after a warm-up. Not part of the test suite.
 """
@@ -72,10 +72,11 @@ def option_table() -> dict:
     import course_lib
     from course_lib.envs.wrappers import NearestReading
     from course_lib.models.value import ValueFunction
-    from course_lib.planners import LidarCost, Objective
+    from course_lib.planners import LidarCost, LidarReward, Objective
 
     car = NearestReading(course_lib.make("course_lib/SafeCarGoal1-v0"), "hazards_lidar")
     lidar = LidarCost(car.obs_layout, car.dt * 4, substeps=4, margin=0.05)
+    goal = LidarReward(car.obs_layout, car.dt * 4, substeps=4)
 
     config = ModelConfig(hidden_sizes=(200, 200, 200), separate_reward=True,
                          separate_cost=True, cost_head="classifier", cost_input="next_state",
@@ -93,6 +94,7 @@ def option_table() -> dict:
              Objective(), None),
             ("checked", {"return_mode": "checked"}, Objective(), None),
             ("lidar_cost", {"cost_fn": lidar}, Objective(), None),
+            ("lidar_cost_reward", {"cost_fn": lidar, "reward_fn": goal}, Objective(), None),
             ("ensemble5", {}, Objective(), None)):
         planner = CEM(ensemble if name == "ensemble5" else model, LOW, HIGH, horizon=10,
                       n_samples=400, n_elites=40,
@@ -102,6 +104,7 @@ def option_table() -> dict:
         times = []
         states = rng.normal(size=(25, STATE_DIM + 1))
         states[:, car.obs_layout["hazards_lidar"]] = rng.uniform(0, 0.8, size=(25, 16))
+        states[:, car.obs_layout["goal_lidar"]] = rng.uniform(0, 0.8, size=(25, 16))
         for i, s in enumerate(states):
             start = time.perf_counter()
             planner.plan(s)

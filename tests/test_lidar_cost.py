@@ -1,4 +1,5 @@
-"""The cost read off the lidar along the predicted motion (planners.LidarCost, issue 10)."""
+"""The cost and the reward read off the lidar along the predicted motion
+(planners.LidarCost and LidarReward, issue 10)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import course_lib
 from course_lib.envs.lidar import pseudo_lidar
 from course_lib.mpc.agent import ActionRepeat, RandomAgent
 from course_lib.mpc.config import make_config
-from course_lib.planners import CEM, LidarCost, dead_reckon, decode_lidar
+from course_lib.planners import CEM, LidarCost, LidarReward, dead_reckon, decode_lidar
 
 I3 = np.eye(3)
 CAR = "course_lib/SafeCarGoal1-v0"
@@ -82,8 +83,8 @@ def _drive(robot: str, k: int = 4, decisions: int = 250, episodes: int = 3):
         rows = []
         for _ in range(decisions):
             pose = (env.robot_pos, env.robot_yaw, env.hazard_positions)
-            obs1, _, cost, *_ = wrapped.step(agent.act(obs))
-            rows.append((obs, pose, cost))
+            obs1, reward, cost, *_ = wrapped.step(agent.act(obs))
+            rows.append((obs, pose, cost, reward))
             obs = obs1
         out.append(rows)
     return env, out
@@ -131,9 +132,13 @@ def test_on_true_states_the_lidar_cost_is_the_env_cost(car_drive):
     assert np.corrcoef(predicted_wrong, actual)[0, 1] < 0.7
 
 
-def test_the_true_pose_is_reckoned_within_centimetres(car_drive):
-    env, episodes = car_drive
-    lc = LidarCost(env.obs_layout, env.dt * 4, substeps=4)
+@pytest.mark.parametrize("robot, heading, limit", [
+    ("Car", "gyro", 0.05), ("Car", "magnetometer", 0.025), ("Point", "gyro", 0.05),
+    ("Point", "magnetometer", 0.01)])
+def test_the_true_pose_is_reckoned_within_centimetres(robot, heading, limit, car_drive,
+                                                      point_drive):
+    env, episodes = car_drive if robot == "Car" else point_drive
+    lc = LidarCost(env.obs_layout, env.dt * 4, substeps=4, heading=heading)
     errors = []
     for rows in episodes:
         for t0 in range(0, len(rows) - 11, 5):
@@ -142,9 +147,25 @@ def test_the_true_pose_is_reckoned_within_centimetres(car_drive):
             ends = lc.path(states).numpy()[3::4]
             p0, yaw0, _ = rows[t0][1]
             rot = np.array([[math.cos(yaw0), -math.sin(yaw0)], [math.sin(yaw0), math.cos(yaw0)]])
-            true = np.array([(rows[t0 + j][1][0] - p0) @ rot for j in range(1, 11)])
+            true = np.array([(rows[t0 + j][1][0][:2] - p0[:2]) @ rot for j in range(1, 11)])
             errors.append(np.hypot(*(ends - true).T)[-1])
-    assert np.median(errors) < 0.05  # 1.6 s ahead
+    assert np.median(errors) < limit  # 10 planning steps ahead (Car 1.6 s, Point 0.8 s)
+
+
+def test_the_magnetometer_gives_the_true_heading(point_drive):
+    from course_lib.planners.lidar_cost import magnetometer_yaw
+
+    env, episodes = point_drive
+    mag = env.obs_layout["magnetometer"]
+    got = np.array([float(magnetometer_yaw(torch.tensor(r[0][mag]))) for r in episodes[0]])
+    true = np.array([r[1][1] for r in episodes[0]])
+    gap = np.abs(np.remainder(got - true + math.pi, 2 * math.pi) - math.pi)
+    assert gap.max() < 1e-4
+    with pytest.raises(ValueError, match="heading"):
+        LidarCost(env.obs_layout, 0.08, heading="compass")
+    no_mag = {k: v for k, v in env.obs_layout.items() if k != "magnetometer"}
+    with pytest.raises(ValueError, match="magnetometer"):
+        LidarCost(no_mag, 0.08, heading="magnetometer")
 
 
 def test_modes_margin_and_errors(car_drive):
@@ -217,3 +238,96 @@ def test_a_bad_cost_fn_is_refused():
                   n_elites=4, cost_fn=lambda s, states, c: c[..., :1])
     with pytest.raises(ValueError, match="cost_fn: returned shape"):
         planner.plan(env.reset(seed=0)[0])
+
+
+@pytest.fixture(scope="module")
+def point_drive():
+    return _drive("Point")
+
+
+@pytest.mark.parametrize("robot, heading", [("Car", "gyro"), ("Point", "gyro"),
+                                            ("Point", "magnetometer")])
+def test_on_true_states_the_lidar_reward_is_the_env_reward(robot, heading, car_drive,
+                                                           point_drive):
+    """Given the states the robot really went through, the reward read off the first
+    state's goal lidar is the env's, step by step, wherever no goal is reached (where
+    one is, the env moves the goal and the plan's goal stays: it counts 1 per step inside)."""
+    env, episodes = car_drive if robot == "Car" else point_drive
+    lr = LidarReward(env.obs_layout, env.dt * 4, substeps=4, heading=heading)
+    H, predicted, actual = 10, [], []
+    for rows in episodes:
+        for t0 in range(0, len(rows) - H, 3):
+            states = torch.tensor(np.array([rows[t0 + j][0] for j in range(H + 1)]),
+                                  dtype=torch.float32)
+            true = np.array([rows[t0 + j][3] for j in range(H)])
+            if lr.goal(states[0]) is None or (true > 0.5).any():
+                continue
+            predicted.append(lr(states[0], states[None, None],
+                                torch.full((1, 1, H), math.nan))[0, 0].numpy())
+            actual.append(true)
+    predicted, actual = np.concatenate(predicted), np.concatenate(actual)
+    assert len(actual) > 500 and np.abs(actual).mean() > 0.01
+    assert np.corrcoef(predicted, actual)[0, 1] > 0.98
+    assert np.abs(predicted - actual).mean() < 0.1 * np.abs(actual).mean()
+
+
+def test_the_lidar_reward_counts_the_goal_and_falls_back_when_it_is_unseen(point_drive):
+    env, _ = point_drive
+    layout = env.obs_layout
+    lr = LidarReward(layout, 0.1, substeps=2)
+    state = torch.zeros(env.observation_space.shape[0])
+    state[layout["goal_lidar"]] = readings([1.0, 0.0])
+    # straight at the goal at 1 m/s for 2 steps of 0.1 s (4 points of 5 cm), then still
+    H = 12
+    states = torch.zeros(H + 1, state.shape[0])
+    states[:, layout["velocimeter"].start] = 1.0
+    got = lr(state, states[None, None], torch.zeros(1, 1, H))[0, 0]
+    # 1 m at 1 m/s: the goal's 0.3 m are reached after 0.7 s, i.e. from the 14th point on
+    dist = np.abs(1.0 - 0.05 * np.arange(1, 2 * H + 1))
+    bonus = (dist <= 0.3).sum()
+    assert float(got.sum()) == pytest.approx(1.0 - dist[-1] + bonus, abs=1e-4)
+    assert bonus == 24 - 13
+    # no goal in range: the learned rewards are kept
+    learned = torch.rand(1, 1, H)
+    assert torch.equal(lr(torch.zeros_like(state), states[None, None], learned), learned)
+    with pytest.raises(ValueError, match="obs_layout"):
+        LidarReward({"velocimeter": slice(0, 3), "gyro": slice(3, 6)}, 0.1)
+    with pytest.raises(ValueError, match="goal_radius"):
+        LidarReward(layout, 0.1, goal_radius=0)
+
+
+def test_the_config_wires_the_lidar_reward_into_the_planner():
+    from course_lib.mpc.loop import make_agent, make_env, make_model
+
+    cfg = make_config("best", mode="ci", env_id=CAR, reward_source="lidar")
+    env = make_env(cfg)
+    model = make_model(cfg, env.observation_space.shape[0], env.action_space.shape[0], env)
+    agent = make_agent(cfg, model, env.action_space, env)
+    lr = agent.planner.reward_fn
+    assert isinstance(lr, LidarReward) and lr.substeps == 4 and lr.radius == 0.3
+    assert make_agent(cfg.replace(reward_source="model"), model, env.action_space,
+                      env).planner.reward_fn is None
+    obs, _ = env.reset(seed=3)
+    agent.reset(seed=3)
+    a1, info = agent.act(obs), agent.last_info
+    s = torch.tensor(obs, dtype=torch.float32)
+    from course_lib.planners import rollout
+
+    seq = torch.tensor(info.chosen)[None]
+    roll = rollout(model, s, seq, keep_states=True)
+    assert lr.goal(s) is not None  # seed 3's goal lies within the lidar's range
+    returns, *_ = agent.planner.evaluate(obs, seq)   # the planner scores the lidar's rewards
+    by_hand = lr(s, roll.states, roll.rewards).sum()
+    assert float(returns[0]) == pytest.approx(float(by_hand), rel=1e-4, abs=1e-4)
+    assert float(returns[0]) != pytest.approx(float(roll.rewards.sum()), abs=1e-3)
+    agent.reset(seed=3)
+    assert np.array_equal(agent.act(obs), a1)
+    with pytest.raises(ValueError, match="reward_source"):
+        make_config("fast", reward_source="map")
+    with pytest.raises(ValueError, match="lidar_heading"):
+        make_config("fast", lidar_heading="compass")
+    both = make_agent(cfg.replace(cost_source="lidar", lidar_heading="magnetometer"), model,
+                      env.action_space, env).planner
+    assert both.reward_fn.heading == both.cost_fn.heading == "magnetometer"
+    with pytest.raises(ValueError, match="reward_fn"):
+        CEM(model, env.action_space.low, env.action_space.high, reward_fn="goal")

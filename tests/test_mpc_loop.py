@@ -130,6 +130,20 @@ def test_resume_can_extend_a_run_but_not_change_it(tmp_path):
         train(out=tmp_path / "nothing", resume=True)
 
 
+def test_a_run_keeps_its_library_versions_and_a_resume_under_others_warns(tmp_path):
+    import mujoco
+
+    train(_tiny(iterations=1), out=tmp_path / "run")
+    folder = RunFolder(tmp_path / "run")
+    assert folder.versions()["mujoco"] == mujoco.__version__
+    assert folder.version_changes() == {}
+    (folder.path / "versions.json").write_text(
+        json.dumps({**folder.versions(), "mujoco": "0.0.1"}))
+    assert folder.version_changes() == {"mujoco": ("0.0.1", mujoco.__version__)}
+    with pytest.warns(UserWarning, match="mujoco 0.0.1 -> "):
+        train(out=folder.path, resume=True, iterations=2)
+
+
 def test_algorithm_3_trains_on_the_newest_data_only(tmp_path):
     run = RunFolder(train(_tiny(replay_buffer=False), out=tmp_path / "run").folder)
     curves = run.curves()

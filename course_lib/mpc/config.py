@@ -22,6 +22,8 @@ PLANNER_NAMES = tuple(PLANNERS)
 SHIELDS = ("off", "random", "mpc", "both")
 SHIELD_SOURCES = ("model", "simulator")
 COST_SOURCES = ("model", "lidar", "lidar_max")
+REWARD_SOURCES = ("model", "lidar")
+LIDAR_HEADINGS = ("gyro", "magnetometer")
 
 
 def feature_names(features) -> list[str] | None:
@@ -118,6 +120,13 @@ class RunConfig:
     # "lidar" alone, or "lidar_max", the larger of it and the learned cost per step
     cost_source: str = "model"
     lidar_margin: float = 0.0         # metres added to the hazards' radius for "lidar*"
+    # where the planner's rewards come from: the learned reward ("model", the thesis) or
+    # the goal read off the start state's goal lidar (planners.LidarReward): the fall in
+    # the distance to it along the same reckoned path, plus Goal1's bonus inside it
+    reward_source: str = "model"
+    # how the lidar cost and reward reckon the heading along a plan: the predicted yaw
+    # rate integrated ("gyro") or read off each predicted magnetometer ("magnetometer")
+    lidar_heading: str = "gyro"
     # a value past the horizon (course_lib.models.value), fitted after each model fit on
     # the MPC episodes so far: J_r + w_r gamma^H V_r(s_H), J_c + w_c V_c(s_H)
     value_weight: float = 0.0         # w_r (0: no value, the thesis)
@@ -203,6 +212,12 @@ class RunConfig:
         if self.cost_source not in COST_SOURCES:
             raise ValueError(f"cost_source: got {self.cost_source!r}, expected one of "
                              f"{COST_SOURCES}")
+        if self.lidar_heading not in LIDAR_HEADINGS:
+            raise ValueError(f"lidar_heading: got {self.lidar_heading!r}, expected one of "
+                             f"{LIDAR_HEADINGS}")
+        if self.reward_source not in REWARD_SOURCES:
+            raise ValueError(f"reward_source: got {self.reward_source!r}, expected one of "
+                             f"{REWARD_SOURCES}")
         if (isinstance(self.lidar_margin, bool)
                 or not isinstance(self.lidar_margin, (int, float)) or self.lidar_margin < 0):
             raise ValueError(f"lidar_margin: got {self.lidar_margin!r}, expected a number >= 0")

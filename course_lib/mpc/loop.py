@@ -83,8 +83,12 @@ def make_agent(config: RunConfig, model, action_space, env=None) -> MPCAgent:
         kwargs["terminal"] = model.value  # fitted on the MPC episodes (none: plain objective)
     if config.cost_margin:  # plan on a copy whose cost net sees hazards inflated
         model = model.with_cost_margin(config.cost_margin)
+    if config.cost_source != "model" or config.reward_source != "model":
+        env = env if env is not None else make_env(config)
     if config.cost_source != "model":
-        kwargs["cost_fn"] = lidar_cost(config, env if env is not None else make_env(config))
+        kwargs["cost_fn"] = lidar_cost(config, env)
+    if config.reward_source != "model":
+        kwargs["reward_fn"] = lidar_reward(config, env)
     planner = make_planner(config.planner, model, action_space, objective=objective, **kwargs)
     return MPCAgent(planner, action_space, replan_every=config.replan_every)
 
@@ -101,7 +105,22 @@ def lidar_cost(config: RunConfig, env):
     return LidarCost(layout, env.dt * config.action_repeat, substeps=config.action_repeat,
                      hazard_radius=float(getattr(env, "hazard_radius", 0.2)),
                      margin=float(config.lidar_margin), max_dist=MAX_DIST,
-                     mode="max" if config.cost_source == "lidar_max" else "replace")
+                     mode="max" if config.cost_source == "lidar_max" else "replace",
+                     heading=config.lidar_heading)
+
+
+def lidar_reward(config: RunConfig, env):
+    """The `LidarReward` of a run with ``reward_source="lidar"`` on its env."""
+    from course_lib.envs.lidar import MAX_DIST
+    from course_lib.planners import LidarReward
+
+    layout = getattr(env, "obs_layout", None)
+    if layout is None or "goal_lidar" not in layout or not hasattr(env, "dt"):
+        raise ValueError(f"reward_source: got {config.reward_source!r}, but the env "
+                         f"{config.env_id!r} has no goal lidar; expected a Goal env")
+    return LidarReward(layout, env.dt * config.action_repeat, substeps=config.action_repeat,
+                       goal_radius=float(getattr(env, "goal_radius", 0.3)), max_dist=MAX_DIST,
+                       heading=config.lidar_heading)
 
 
 def folder_buffer(folder: RunFolder, state_dim: int, action_dim: int,
@@ -347,6 +366,14 @@ def train(config: RunConfig | None = None, out="runs/run", *, resume: bool = Fal
             folder.save_config(config)
         for stale in folder.path.rglob(".*.tmp"):  # left by a kill in the middle of a write
             stale.unlink()
+        changed = folder.version_changes()
+        if changed:  # the rest of the run will not be what the same seed gave before
+            import warnings
+
+            what = ", ".join(f"{k} {a} -> {b}" for k, (a, b) in changed.items())
+            warnings.warn(f"{folder.path}: resumed with other library versions than it "
+                          f"started with ({what}); its later episodes may differ from "
+                          "those of an uninterrupted run", stacklevel=2)
     else:
         config = (config or RunConfig()).replace(**overrides)
         folder = RunFolder.create(out, config)

@@ -3,6 +3,7 @@
 Layout (see DESIGN, "Logs")::
 
     RUN/config.json                 the RunConfig
+    RUN/versions.json               Python's and the libraries' versions it started with
     RUN/progress.csv                one row per episode (COLUMNS, then EXTRAS)
     RUN/episodes/iter_001/random_0000.npz   a collected episode: transitions + its row
     RUN/episodes/iter_002/eval_0000.json    an evaluation episode: its row
@@ -105,6 +106,26 @@ def _alive(pid: int) -> bool:
     return True
 
 
+# The libraries whose versions decide a run's numbers: MuJoCo's physics changes between
+# releases (4.0.1 and 4.1.0 give the same random episode returns to about 1e-2 on some
+# Goal1 seeds), and so can PyTorch's kernels.
+VERSIONED = ("course_lib", "mujoco", "torch", "numpy", "gymnasium", "scikit-learn")
+
+
+def library_versions() -> dict:
+    """Python's version and those of the `VERSIONED` libraries installed here."""
+    import platform
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for name in VERSIONED:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
 class RunFolder:
     """Read and write one run's folder (see the module docstring for the layout)."""
 
@@ -124,8 +145,21 @@ class RunFolder:
             raise FileExistsError(f"{folder.path}: already holds a run; resume it with "
                                   "--resume, or choose another --out")
         folder.path.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(folder.path / "versions.json", library_versions())
         atomic_write_text(folder.config_path, config.to_json() + "\n")
         return folder
+
+    def versions(self) -> dict | None:
+        """The versions the run started with (None for a run from before they were kept)."""
+        path = self.path / "versions.json"
+        return json.loads(path.read_text()) if path.exists() else None
+
+    def version_changes(self) -> dict:
+        """``{name: (then, now)}`` for each library whose version differs from the run's
+        start (empty when none does, or the run kept no versions)."""
+        then = self.versions() or {}
+        now = library_versions()
+        return {k: (then[k], now.get(k)) for k in then if then[k] != now.get(k)}
 
     @classmethod
     def open(cls, path) -> RunFolder:

@@ -99,7 +99,7 @@ class Planner(abc.ABC):
     def __init__(self, model: BatchedModel, action_low, action_high, *, horizon: int = 5,
                  n_samples: int = 100, objective: Objective | None = None, seed: int = 0,
                  action_space=None, record_states: bool = False, terminal=None,
-                 cost_fn=None):
+                 cost_fn=None, reward_fn=None):
         if not isinstance(model, BatchedModel):
             raise ValueError(f"model: got {type(model).__name__}, expected an object with "
                              "state_dim, action_dim, n_members, device and predict()")
@@ -121,6 +121,11 @@ class Planner(abc.ABC):
                              "(state [S], states [E, K, H+1, S], costs [E, K, H]) -> costs "
                              "[E, K, H], e.g. a LidarCost")
         self.cost_fn = cost_fn  # costs computed from the predicted states (None: the model's)
+        if reward_fn is not None and not callable(reward_fn):
+            raise ValueError(f"reward_fn: got {type(reward_fn).__name__}, expected a callable "
+                             "(state [S], states [E, K, H+1, S], rewards [E, K, H]) -> "
+                             "rewards [E, K, H], e.g. a LidarReward")
+        self.reward_fn = reward_fn  # the same for the rewards
         self._low_t = torch.as_tensor(self.low, dtype=torch.float32)
         self._high_t = torch.as_tensor(self.high, dtype=torch.float32)
         self.generator = torch.Generator()
@@ -160,14 +165,26 @@ class Planner(abc.ABC):
     def evaluate(self, state, sequences: torch.Tensor):
         """J_r, J_c and the objective score ``[K]`` of CPU sequences ``[K, H, A]``, plus the
         rollout (one batched model call per horizon step)."""
+        derived = self.cost_fn is not None or self.reward_fn is not None
         roll = rollout(self.model, state, sequences.to(self.model.device),
-                       keep_states=self.record_states or self.cost_fn is not None)
-        if self.cost_fn is not None:
-            costs = self.cost_fn(as_state(self.model, state), roll.states, roll.costs)
-            if costs.shape != roll.costs.shape:
-                raise ValueError(f"cost_fn: returned shape {tuple(costs.shape)}, expected "
-                                 f"{tuple(roll.costs.shape)} [E, K, H]")
-            roll = Rollout(roll.rewards, costs, roll.states if self.record_states else None,
+                       keep_states=self.record_states or derived)
+        if derived:
+            start = as_state(self.model, state)
+            rewards, costs = roll.rewards, roll.costs
+            for name, fn, values in (("reward_fn", self.reward_fn, "rewards"),
+                                     ("cost_fn", self.cost_fn, "costs")):
+                if fn is None:
+                    continue
+                learned = roll.rewards if values == "rewards" else roll.costs
+                out = fn(start, roll.states, learned)
+                if out.shape != learned.shape:
+                    raise ValueError(f"{name}: returned shape {tuple(out.shape)}, expected "
+                                     f"{tuple(learned.shape)} [E, K, H]")
+                if values == "rewards":
+                    rewards = out
+                else:
+                    costs = out
+            roll = Rollout(rewards, costs, roll.states if self.record_states else None,
                            roll.final)
         terminal = None
         if self.terminal is not None and self.objective.uses_terminal:

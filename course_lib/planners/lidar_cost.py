@@ -21,11 +21,23 @@ cost is computed geometrically along the ego motion that the learned model predi
    velocimeter (body-frame velocity) and the gyro (yaw rate) of every predicted state are
    known. Integrating them with the trapezoid rule over each planning step of ``dt``
    seconds gives the robot's pose along the plan, in the frame of the start state, which
-   is the frame the hazards were decoded in.
+   is the frame the hazards were decoded in. With ``heading="magnetometer"`` the heading
+   is not integrated but read off each state's magnetometer (Goal1's field points along
+   the world's -y, so a robot turned by yaw reads it as (-0.5 sin yaw, -0.5 cos yaw)):
+   exact on true states, where the integrated yaw rate is off by 0.02 rad per planning
+   step on the Point (median; 0.09 at the 90th percentile), because the Point's turn rate
+   changes within a step. Over 10 planning steps of true states the reckoned position is
+   then 3 mm off on the Point instead of 22 mm, 13 mm on the Car instead of 16.
 3. **The cost.** Goal1's cost is 1 for every env step the robot ends within 0.2 m of a
    hazard centre. A planning step of k env steps is checked at k evenly spaced points of
    its predicted segment; the predicted cost is the number of them that lie within
    ``hazard_radius + margin`` of a decoded hazard: the same units as the env's summed cost.
+4. **The reward** (`LidarReward`), by the same steps: the goal is the strongest peak of the
+   start state's goal lidar, and Goal1's dense reward is the fall in the distance to it
+   along the reckoned path, plus 1 for every env step that ends within the goal's 0.3 m
+   (as if the goal stayed put: a plan that gets there sooner scores more; the env moves
+   the goal on the first such step, and the planner replans). A goal beyond the lidar's
+   3 m reads 0 in every bin: then the learned reward is kept.
 
 ``mode`` says how this cost meets the learned one: ``"replace"`` uses it alone, ``"max"``
 takes the larger of the two per step (a learned cost still counts where the lidar cannot
@@ -41,6 +53,7 @@ import math
 import torch
 
 MODES = ("replace", "max")
+HEADINGS = ("gyro", "magnetometer")
 
 
 def decode_lidar(readings: torch.Tensor, max_dist: float = 3.0,
@@ -63,6 +76,36 @@ def decode_lidar(readings: torch.Tensor, max_dist: float = 3.0,
     dist = max_dist * (1.0 - s)
     xy = torch.stack((dist * torch.cos(angle), dist * torch.sin(angle)), dim=-1)
     return xy, found
+
+
+def magnetometer_yaw(magnetometer: torch.Tensor) -> torch.Tensor:
+    """The robot's yaw ``[...]`` from magnetometer readings ``[..., 3]``: Goal1's field is
+    (0, -0.5, 0) in the world, which a robot turned by yaw reads as
+    (-0.5 sin yaw, -0.5 cos yaw) in its own frame."""
+    return torch.atan2(-magnetometer[..., 0], -magnetometer[..., 1])
+
+
+def reckon_with_heading(velocity: torch.Tensor, yaw: torch.Tensor, dt: float,
+                        substeps: int = 1) -> torch.Tensor:
+    """As `dead_reckon`, with the heading ``yaw`` ``[..., H+1]`` of every state known
+    (e.g. from the magnetometer) instead of integrated from the yaw rate: within a step
+    heading (the shorter way round) and velocity change linearly, and each of the step's
+    ``substeps`` pieces moves by its midpoint's velocity, turned by its midpoint's
+    heading. Positions ``[..., H * substeps, 2]`` in the frame of the first state."""
+    if velocity.shape[:-1] != yaw.shape or velocity.shape[-1] != 2:
+        raise ValueError(f"velocity, yaw: got shapes {tuple(velocity.shape)} and "
+                         f"{tuple(yaw.shape)}, expected [..., H+1, 2] and [..., H+1]")
+    turn = torch.remainder(yaw[..., 1:] - yaw[..., :-1] + math.pi, 2 * math.pi) - math.pi
+    rel = torch.cat((torch.zeros_like(yaw[..., :1]), turn.cumsum(-1)), -1)   # [..., H+1]
+    mid = (torch.arange(substeps, dtype=velocity.dtype, device=velocity.device)
+           + 0.5) / substeps                                                  # [n]
+    head = rel[..., :-1, None] + turn[..., None] * mid                        # [..., H, n]
+    v0, v1 = velocity[..., :-1, :], velocity[..., 1:, :]
+    v = v0[..., None, :] + (v1 - v0)[..., None, :] * mid[:, None]            # [..., H, n, 2]
+    c, s = torch.cos(head), torch.sin(head)
+    step = torch.stack((c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]), -1)
+    step = step * (dt / substeps)
+    return step.flatten(-3, -2).cumsum(-2)
 
 
 def dead_reckon(velocity: torch.Tensor, yaw_rate: torch.Tensor, dt: float,
@@ -100,7 +143,57 @@ def dead_reckon(velocity: torch.Tensor, yaw_rate: torch.Tensor, dt: float,
     return torch.cat(points, dim=-2)
 
 
-class LidarCost:
+def _check_number(name, value, low, strict=True):
+    bad = isinstance(value, bool) or not isinstance(value, (int, float))
+    if bad or (value <= low if strict else value < low):
+        raise ValueError(f"{name}: got {value!r}, expected a number {'>' if strict else '>='} "
+                         f"{low}")
+
+
+class _Reckoner:
+    """What `LidarCost` and `LidarReward` share: the layout's parts and the dead
+    reckoning of predicted states."""
+
+    lidar_name = "hazards_lidar"
+
+    def __init__(self, obs_layout: dict, dt: float, substeps: int, max_dist: float,
+                 heading: str = "gyro"):
+        if heading not in HEADINGS:
+            raise ValueError(f"heading: got {heading!r}, expected one of {HEADINGS}")
+        need = "magnetometer" if heading == "magnetometer" else "gyro"
+        missing = [k for k in (self.lidar_name, "velocimeter", need)
+                   if k not in (obs_layout or {})]
+        if missing:
+            raise ValueError(f"obs_layout: missing {missing}; expected a Goal env's layout "
+                             f"with a {self.lidar_name.split('_')[0].rstrip('s')} lidar, a velocimeter "
+                             f"and a {need}")
+        _check_number("dt", dt, 0.0)
+        _check_number("max_dist", max_dist, 0.0)
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise ValueError(f"substeps: got {substeps!r}, expected an integer >= 1")
+        self.lidar = obs_layout[self.lidar_name]
+        vel = obs_layout["velocimeter"]
+        self.vel = slice(vel.start, vel.start + 2)      # body-frame x and y
+        self.heading = heading
+        if heading == "gyro":
+            self.gyro_z = obs_layout["gyro"].start + 2  # yaw rate
+        else:
+            mag = obs_layout["magnetometer"]
+            self.mag = slice(mag.start, mag.start + 2)
+        self.dt, self.substeps, self.max_dist = float(dt), substeps, float(max_dist)
+
+    def path(self, states: torch.Tensor) -> torch.Tensor:
+        """Positions ``[..., H * substeps, 2]`` along predicted states ``[..., H+1, S]``,
+        with the heading integrated from the gyro's yaw rate or (``heading=
+        "magnetometer"``) read off each state's magnetometer."""
+        if self.heading == "magnetometer":
+            return reckon_with_heading(states[..., self.vel], magnetometer_yaw(states[..., self.mag]),
+                                       self.dt, self.substeps)
+        return dead_reckon(states[..., self.vel], states[..., self.gyro_z], self.dt,
+                           self.substeps)
+
+
+class LidarCost(_Reckoner):
     """The cost of predicted plans from the start state's hazard lidar (module docstring).
 
     ``obs_layout`` names the state's parts (``hazards_lidar``, ``velocimeter``, ``gyro``);
@@ -113,39 +206,19 @@ class LidarCost:
 
     def __init__(self, obs_layout: dict, dt: float, *, substeps: int = 1,
                  hazard_radius: float = 0.2, margin: float = 0.0, mode: str = "replace",
-                 max_dist: float = 3.0):
-        missing = [k for k in ("hazards_lidar", "velocimeter", "gyro")
-                   if k not in (obs_layout or {})]
-        if missing:
-            raise ValueError(f"obs_layout: missing {missing}; expected a Goal env's layout "
-                             "with a hazard lidar, a velocimeter and a gyro")
-        for name, value, low in (("dt", dt, 0.0), ("hazard_radius", hazard_radius, 0.0),
-                                 ("max_dist", max_dist, 0.0)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or value <= low:
-                raise ValueError(f"{name}: got {value!r}, expected a number > {low}")
-        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or margin < 0:
-            raise ValueError(f"margin: got {margin!r}, expected a number >= 0")
-        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-            raise ValueError(f"substeps: got {substeps!r}, expected an integer >= 1")
+                 max_dist: float = 3.0, heading: str = "gyro"):
+        super().__init__(obs_layout, dt, substeps, max_dist, heading)
+        _check_number("hazard_radius", hazard_radius, 0.0)
+        _check_number("margin", margin, 0.0, strict=False)
         if mode not in MODES:
             raise ValueError(f"mode: got {mode!r}, expected one of {MODES}")
-        self.lidar = obs_layout["hazards_lidar"]
-        vel = obs_layout["velocimeter"]
-        self.vel = slice(vel.start, vel.start + 2)      # body-frame x and y
-        self.gyro_z = obs_layout["gyro"].start + 2      # yaw rate
-        self.dt, self.substeps = float(dt), substeps
         self.radius = float(hazard_radius) + float(margin)
-        self.mode, self.max_dist = mode, float(max_dist)
+        self.mode = mode
 
     def hazards(self, state: torch.Tensor) -> torch.Tensor:
         """The hazards seen from ``state`` ``[S]``: robot-frame positions ``[N, 2]``."""
         xy, found = decode_lidar(state[self.lidar], self.max_dist)
         return xy[found]
-
-    def path(self, states: torch.Tensor) -> torch.Tensor:
-        """Positions ``[..., H * substeps, 2]`` along predicted states ``[..., H+1, S]``."""
-        return dead_reckon(states[..., self.vel], states[..., self.gyro_z], self.dt,
-                           self.substeps)
 
     def __call__(self, state: torch.Tensor, states: torch.Tensor,
                  learned: torch.Tensor | None = None) -> torch.Tensor:
@@ -162,3 +235,40 @@ class LidarCost:
         if self.mode == "max" and learned is not None:
             costs = torch.maximum(costs, learned.clamp(min=0.0))
         return costs
+
+
+class LidarReward(_Reckoner):
+    """Goal1's reward of predicted plans from the start state's goal lidar (module
+    docstring, 4): ``goal_radius`` the goal's radius, ``goal_bonus`` the reward of an env
+    step that ends inside it. Called like `LidarCost`, with the learned rewards
+    ``[E, K, H]``, which it returns unchanged when the lidar does not see the goal."""
+
+    lidar_name = "goal_lidar"
+
+    def __init__(self, obs_layout: dict, dt: float, *, substeps: int = 1,
+                 goal_radius: float = 0.3, goal_bonus: float = 1.0, max_dist: float = 3.0,
+                 heading: str = "gyro"):
+        super().__init__(obs_layout, dt, substeps, max_dist, heading)
+        _check_number("goal_radius", goal_radius, 0.0)
+        _check_number("goal_bonus", goal_bonus, 0.0, strict=False)
+        self.radius, self.bonus = float(goal_radius), float(goal_bonus)
+
+    def goal(self, state: torch.Tensor) -> torch.Tensor | None:
+        """The goal seen from ``state`` ``[S]``: its robot-frame position ``[2]``, or None
+        when every bin reads 0 (the goal farther than the lidar's range)."""
+        readings = state[self.lidar]
+        if not bool((readings > 0).any()):
+            return None
+        xy, _ = decode_lidar(readings, self.max_dist)
+        return xy[int(readings.argmax())]
+
+    def __call__(self, state: torch.Tensor, states: torch.Tensor,
+                 learned: torch.Tensor) -> torch.Tensor:
+        goal = self.goal(state)
+        if goal is None:
+            return learned
+        horizon = states.shape[-2] - 1
+        dist = (self.path(states) - goal).norm(dim=-1)                  # [..., H*n]
+        before = torch.cat((goal.norm().expand(dist.shape[:-1] + (1,)), dist[..., :-1]), -1)
+        rewards = (before - dist) + self.bonus * (dist <= self.radius).to(dist.dtype)
+        return rewards.reshape(states.shape[:-2] + (horizon, self.substeps)).sum(-1)
