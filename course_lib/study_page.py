@@ -38,7 +38,8 @@ SHOWN = ("action_repeat", "obs_nearest", "random_hold", "planner", "horizon", "s
          "cost_penalty", "objective", "cost_threshold", "shield", "ensemble_size",
          "disagreement_penalty", "value_weight", "cost_to_go_weight", "return_mode",
          "keep_elites", "noise_beta", "replan_every", "test_split", "epochs",
-         "cost_source", "lidar_margin", "random_episodes", "episodes_per_iteration")
+         "cost_source", "lidar_margin", "reward_source", "lidar_heading", "random_episodes",
+         "episodes_per_iteration")
 
 
 def settings(config: dict, against: dict | None = None) -> str:
@@ -274,6 +275,17 @@ LEVER_GROUPS = {
                                 "`point_lidar_s0` after one aggregation round; "
                                 "`cost_penalty=0` ignores the cost, so it shows what the "
                                 "model and planner reach without the hazards",
+    "levers_point_reward.jsonl": "SafePointGoal1: the best preset's Point models after the "
+                                 "random phase (`point_model1_s*`: `point_lidar_s*`'s config "
+                                 "and seeds, rerun under MuJoCo 4.1.0, whose physics differs "
+                                 "a little from the 4.0.1 of the earlier runs), the learned "
+                                 "reward against "
+                                 "the reward read off the goal lidar along a path whose "
+                                 "heading is read off the predicted magnetometer (lesson 24)",
+    "levers_car_reward.jsonl": "SafeCarGoal1: the best preset's Car models after the random "
+                               "phase (`car_first_s*`: `car_best_lidar_s*`'s config and "
+                               "seeds, rerun under MuJoCo 4.1.0), the same changes as on the "
+                               "Point (lesson 24)",
 }
 
 

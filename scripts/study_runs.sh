@@ -14,12 +14,19 @@ done_at() {  # the iteration a file's JSON records, 0 if there is none
   $PY -c "import json,sys;print(json.load(open(sys.argv[1])).get('iteration',0))" "$1" \
     2>/dev/null || echo 0
 }
+# The presets changed as the study went on, so a run that is committed (docs/runs/study)
+# starts again from its own saved config, not from the options below (which say how it
+# was made at the time).
+COMMITTED=${COMMITTED:-docs/runs/study}
 run() {  # name, iterations, then train options; a finished run with fewer is extended
   local name=$1 iters=$2; shift 2
   if [ "$(done_at "$ROOT/$name/summary.json")" -ge "$iters" ]; then return; fi
   if [ -f "$ROOT/$name/config.json" ]; then
     $PY -m course_lib train --resume --out "$ROOT/$name" --iterations "$iters" --no-progress \
       >> "$ROOT/$name.log" 2>&1
+  elif [ -f "$COMMITTED/$name/config.json" ]; then
+    $PY -m course_lib train --config "$COMMITTED/$name/config.json" --out "$ROOT/$name" \
+      --iterations "$iters" --no-progress >> "$ROOT/$name.log" 2>&1
   else
     $PY -m course_lib train --out "$ROOT/$name" --iterations "$iters" --no-progress "$@" \
       >> "$ROOT/$name.log" 2>&1
@@ -261,3 +268,31 @@ RUNS="point_lidar_s0" ITER=2 OUT=levers_point_lidar.jsonl bash scripts/study_lev
   "" cost_penalty=0
 RUNS="car_lidar_s2" ITER=2 OUT=levers_lidar_rounds.jsonl bash scripts/study_levers.sh \
   "" lidar_margin=0.025
+# 23. The Point's return: the reward read off the goal lidar (planners.LidarReward) along
+# a path whose heading is read off the predicted magnetometer (lidar_heading), over the
+# Point preset's three models after the random phase (point_lidar_s*'s config and seeds,
+# rerun under MuJoCo 4.1.0, whose physics differs a little from 4.0.1's; the preset as it
+# was then: the learned reward, the gyro's heading)
+for s in 0 1 2; do
+  run point_model1_s$s 1 --env course_lib/SafePointGoal1-v0 --preset best --seed $s \
+    --eval-episodes 0 --reward-source model --lidar-heading gyro
+done
+RUNS="point_model1_s0 point_model1_s1 point_model1_s2" ITER=1 OUT=levers_point_reward.jsonl \
+  bash scripts/study_levers.sh reward_source=lidar,lidar_heading=magnetometer ""
+# the way round the decoded hazards in place of the straight distance (seeds 0 and 1)
+RUNS="point_model1_s0 point_model1_s1" ITER=1 OUT=levers_point_reward.jsonl \
+  bash scripts/study_levers.sh reward_source=lidar_route,lidar_heading=magnetometer
+# ... the same change on the Car's preset models after the random phase (seeds 0 and 1;
+# the unchanged planner on seed 0)
+for s in 0 1; do
+  run car_first_s$s 1 --env $CAR --preset best --seed $s --eval-episodes 0 \
+    --reward-source model --lidar-heading gyro
+done
+RUNS="car_first_s0 car_first_s1" ITER=1 OUT=levers_car_reward.jsonl \
+  bash scripts/study_levers.sh reward_source=lidar,lidar_heading=magnetometer
+RUNS=car_first_s0 ITER=1 OUT=levers_car_reward.jsonl bash scripts/study_levers.sh ""
+# 24. The best preset as it now is on the Point (the lidar's reward and cost, the random
+# phase only): point_model1_s*'s first models, played on the evaluation episodes
+for s in 0 1 2; do
+  run point_best_reward_s$s 1 --env course_lib/SafePointGoal1-v0 --preset best --seed $s
+done

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -147,3 +148,30 @@ def test_train_fork_continues_a_run_with_changed_settings(tmp_path, capsys):
     assert [r["phase"] for r in read_progress(tmp_path / "e")] == ["random", "random", "eval"]
     assert main(["train", *TINY, "--out", str(tmp_path / "r"), "--refit"]) == 2
     assert "--refit: only with --fork SOURCE" in capsys.readouterr().err
+
+
+def test_train_config_runs_a_saved_run_again(tmp_path, capsys):
+    """`train --config RUN/config.json` starts from a saved config, not a preset: the
+    same seed then gives the same episodes (how the study's committed runs are rerun)."""
+    src = tmp_path / "src"
+    assert main(["train", *TINY, "--out", str(src)]) == 0
+    again = tmp_path / "again"
+    assert main(["train", "--config", str(src / "config.json"), "--out", str(again),
+                 "--no-progress", "--quiet"]) == 0
+    saved = json.loads((src / "config.json").read_text())
+    rerun = json.loads((again / "config.json").read_text())
+    assert {k: v for k, v in rerun.items() if k not in ("progress", "verbose")} == \
+        {k: v for k, v in saved.items() if k not in ("progress", "verbose")}
+    cut = lambda rows: [(r["phase"], r["ep_return"], r["ep_cost"]) for r in rows]  # noqa: E731
+    assert cut(read_progress(again)) == cut(read_progress(src))
+    # a folder works as well, and an option overrides the saved value
+    assert main(["train", "--config", str(src), "--out", str(tmp_path / "h"), "--horizon",
+                 "3", "--iterations", "1", "--quiet", "--no-progress"]) == 0
+    assert json.loads((tmp_path / "h" / "config.json").read_text())["horizon"] == 3
+    capsys.readouterr()
+    assert main(["train", "--config", str(src), "--preset", "best", "--out",
+                 str(tmp_path / "x")]) == 2
+    assert "--config" in capsys.readouterr().err
+    assert main(["train", "--config", str(tmp_path / "none"), "--out",
+                 str(tmp_path / "y")]) == 2
+    assert "config.json" in capsys.readouterr().err

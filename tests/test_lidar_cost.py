@@ -331,3 +331,44 @@ def test_the_config_wires_the_lidar_reward_into_the_planner():
     assert both.reward_fn.heading == both.cost_fn.heading == "magnetometer"
     with pytest.raises(ValueError, match="reward_fn"):
         CEM(model, env.action_space.low, env.action_space.high, reward_fn="goal")
+
+
+def test_the_route_field_is_the_way_round_the_hazards():
+    from course_lib.planners.lidar_cost import _bilinear, route_field
+
+    at = lambda f, p: float(_bilinear(torch.tensor(f), torch.tensor(p), 3.5, 0.05))  # noqa: E731
+    free = route_field([1.0, 0.5], [], 0.25)
+    assert at(free, [0.0, 0.0]) == pytest.approx(math.hypot(1.0, 0.5), rel=0.03)
+    assert at(free, [1.0, 0.5]) == pytest.approx(0.0, abs=1e-9)
+    # a disc of 0.5 m on the straight line: the way round it (tangents and arc)
+    blocked = route_field([2.0, 0.0], [[1.0, 0.0]], 0.5, penalty=100.0)
+    tangent = 2 * math.sqrt(1.0 - 0.25)
+    around = tangent + 0.5 * 2 * (math.pi / 2 - math.acos(0.5))
+    assert at(blocked, [0.0, 0.0]) == pytest.approx(around, rel=0.04)
+    assert at(blocked, [0.0, 0.0]) > 2.0 * 1.05
+
+
+def test_the_route_reward_pays_for_the_way_round_a_hazard(point_drive):
+    env, _ = point_drive
+    layout = env.obs_layout
+    state = torch.zeros(env.observation_space.shape[0])
+    state[layout["goal_lidar"]] = readings([2.0, 0.0])
+    state[layout["hazards_lidar"]] = readings([1.0, 0.0])
+    state[layout["magnetometer"]] = torch.tensor([0.0, -0.5, 0.0])   # heading 0
+    H = 5
+    back = torch.zeros(H + 1, state.shape[0])        # backing away from goal and hazard
+    back[:, layout["velocimeter"].start] = -0.5
+    back[:, layout["magnetometer"]] = torch.tensor([0.0, -0.5, 0.0])
+    side = back.clone()                              # sideways, past the hazard
+    side[:, layout["velocimeter"].start] = 0.0
+    side[:, layout["velocimeter"].start + 1] = 0.5
+    plans = torch.stack((back, side))[None]          # [1, 2, H+1, S]
+    straight = LidarReward(layout, 0.2, heading="magnetometer")
+    route = LidarReward(layout, 0.2, heading="magnetometer", route=True, hazard_radius=0.5)
+    flat = straight(state, plans, torch.zeros(1, 2, H)).sum(-1)[0]
+    round_ = route(state, plans, torch.zeros(1, 2, H)).sum(-1)[0]
+    assert flat[0] < 0 and flat[1] < 0.05        # the straight distance: no way forward
+    assert round_[1] > 0.1 and round_[1] > round_[0]   # the way round: sideways gains
+    assert route._cached is not None and torch.equal(route._cached[0], state)
+    with pytest.raises(ValueError, match="route"):
+        LidarReward(layout, 0.2, route="yes")

@@ -78,9 +78,33 @@ def _config_from_args(args) -> tuple[RunConfig, dict]:
         overrides["progress"] = False
     if args.quiet:
         overrides["verbose"] = False
-    if args.preset not in PRESETS:
-        raise ValueError(f"--preset: got {args.preset!r}, expected one of {sorted(PRESETS)}")
-    return make_config(args.preset, **overrides), overrides
+    if getattr(args, "config", None) is not None:
+        if args.preset is not None:
+            raise ValueError("--config: starts from a saved config instead of a preset; "
+                             f"drop --preset {args.preset}")
+        return _saved_config(args.config).replace(**overrides), overrides
+    preset = "fast" if args.preset is None else args.preset
+    if preset not in PRESETS:
+        raise ValueError(f"--preset: got {preset!r}, expected one of {sorted(PRESETS)}")
+    return make_config(preset, **overrides), overrides
+
+
+def _saved_config(path) -> RunConfig:
+    """The RunConfig of a run's config.json (or of the run folder that holds one)."""
+    import json
+    from pathlib import Path
+
+    path = Path(path)
+    if path.is_dir():
+        path = path / "config.json"
+    if not path.is_file():
+        raise ValueError(f"--config: got {str(path)!r}, expected a run's config.json or "
+                         "the run folder that holds one")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"--config: {path} is not valid JSON ({err})") from None
+    return RunConfig.from_dict(data)
 
 
 def _check_env(env_id: str) -> None:
@@ -219,7 +243,10 @@ def register(subparsers) -> None:
         description="Collect data, fit the model, plan with MPC, repeat (thesis 3.3). "
                     "Every RunConfig value is an option; the preset supplies the rest.")
     p.add_argument("--env", default=None, help="env id (default course_lib/SafeCarGoal1-v0)")
-    p.add_argument("--preset", default="fast", help=f"one of {sorted(PRESETS)} (default fast)")
+    p.add_argument("--preset", default=None, help=f"one of {sorted(PRESETS)} (default fast)")
+    p.add_argument("--config", default=None, metavar="FILE",
+                   help="start from a saved run's config.json (or its folder) instead of a "
+                        "preset, e.g. to run a committed study run again; options override it")
     p.add_argument("--out", default=None, help="run folder (default runs/ENV-PLANNER-sSEED)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out (after Ctrl-C or a kill); --iterations "

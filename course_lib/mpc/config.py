@@ -22,7 +22,7 @@ PLANNER_NAMES = tuple(PLANNERS)
 SHIELDS = ("off", "random", "mpc", "both")
 SHIELD_SOURCES = ("model", "simulator")
 COST_SOURCES = ("model", "lidar", "lidar_max")
-REWARD_SOURCES = ("model", "lidar")
+REWARD_SOURCES = ("model", "lidar", "lidar_route")
 LIDAR_HEADINGS = ("gyro", "magnetometer")
 
 
@@ -122,7 +122,9 @@ class RunConfig:
     lidar_margin: float = 0.0         # metres added to the hazards' radius for "lidar*"
     # where the planner's rewards come from: the learned reward ("model", the thesis) or
     # the goal read off the start state's goal lidar (planners.LidarReward): the fall in
-    # the distance to it along the same reckoned path, plus Goal1's bonus inside it
+    # the distance to it along the same reckoned path, plus Goal1's bonus inside it;
+    # "lidar_route": the fall in the way to it around the decoded hazards (0.2 m +
+    # lidar_margin) instead of the straight distance
     reward_source: str = "model"
     # how the lidar cost and reward reckon the heading along a plan: the predicted yaw
     # rate integrated ("gyro") or read off each predicted magnetometer ("magnetometer")
@@ -349,10 +351,14 @@ ENV_REFINEMENTS: dict[str, dict[str, dict]] = {
         "course_lib/SafeCarGoal1-v0": {**_NEAREST, "cost_margin": 0.03, "cost_source": "lidar",
                                        "lidar_margin": 0.05, "iterations": 1},
         # the Point turns slowly: look further ahead (issue 10's note: H = 15); the lidar's
-        # cost as on the Car (an eighth of the learned cost's at equal return, lesson 22;
-        # the cost is not what limits its return: without any it reaches 10.7)
+        # cost as on the Car (an eighth of the learned cost's at equal return, lesson 22).
+        # Its learned reward held it to return 7-11 even with no cost at all; the reward
+        # read off the goal lidar along a path headed by the predicted magnetometer
+        # (lesson 24) doubles that on the same models. The random phase only, as the Car
+        # (a round with the lidar's cost lowered the return on the one seed that had it).
         "course_lib/SafePointGoal1-v0": {**_NEAREST, "horizon": 15, "cost_source": "lidar",
-                                         "lidar_margin": 0.05},
+                                         "lidar_margin": 0.05, "reward_source": "lidar",
+                                         "lidar_heading": "magnetometer", "iterations": 1},
         "course_lib/SafePointGoal0-v0": {"horizon": 15},
     },
 }

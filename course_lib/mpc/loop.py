@@ -110,7 +110,8 @@ def lidar_cost(config: RunConfig, env):
 
 
 def lidar_reward(config: RunConfig, env):
-    """The `LidarReward` of a run with ``reward_source="lidar"`` on its env."""
+    """The `LidarReward` of a run with ``reward_source="lidar"`` or ``"lidar_route"`` (the
+    way round the hazards, as wide as the lidar cost sees them) on its env."""
     from course_lib.envs.lidar import MAX_DIST
     from course_lib.planners import LidarReward
 
@@ -120,7 +121,10 @@ def lidar_reward(config: RunConfig, env):
                          f"{config.env_id!r} has no goal lidar; expected a Goal env")
     return LidarReward(layout, env.dt * config.action_repeat, substeps=config.action_repeat,
                        goal_radius=float(getattr(env, "goal_radius", 0.3)), max_dist=MAX_DIST,
-                       heading=config.lidar_heading)
+                       heading=config.lidar_heading,
+                       route=config.reward_source == "lidar_route",
+                       hazard_radius=float(getattr(env, "hazard_radius", 0.2))
+                       + float(config.lidar_margin))
 
 
 def folder_buffer(folder: RunFolder, state_dim: int, action_dim: int,

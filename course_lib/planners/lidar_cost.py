@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 
 MODES = ("replace", "max")
@@ -237,21 +238,94 @@ class LidarCost(_Reckoner):
         return costs
 
 
+def route_field(goal, hazards, radius: float, *, extent: float = 3.5, cell: float = 0.05,
+                penalty: float = 10.0) -> np.ndarray:
+    """The length of the shortest way to ``goal`` ``[2]`` from every point of a square
+    grid of ``cell`` metres over [-extent, extent]^2 (``[n, n]``, x along the first axis),
+    where a metre within ``radius`` of one of the ``hazards`` ``[N, 2]`` counts
+    1 + ``penalty`` metres: grid edges to 16 neighbours, Dijkstra (scipy)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    xs = np.linspace(-extent, extent, int(round(2 * extent / cell)) + 1)
+    n = len(xs)
+    gx, gy = np.meshgrid(xs, xs, indexing="ij")
+    weight = np.ones((n, n))
+    for hx, hy in np.asarray(hazards, dtype=float).reshape(-1, 2):
+        weight[(gx - hx) ** 2 + (gy - hy) ** 2 <= radius ** 2] = 1.0 + penalty
+    idx = np.arange(n * n).reshape(n, n)
+    rows, cols, lengths = [], [], []
+    # 16 neighbours (the knight's moves too): a grid metric within 3% of the straight one
+    for di, dj in ((0, 1), (1, 0), (1, 1), (1, -1), (1, 2), (2, 1), (1, -2), (2, -1)):
+        j0, j1 = max(0, -dj), n - max(0, dj)            # cell (i, j) and (i + di, j + dj)
+        a, b = idx[:n - di, j0:j1], idx[di:, j0 + dj:j1 + dj]
+        step = cell * math.hypot(di, dj)
+        rows.append(a.ravel())
+        cols.append(b.ravel())
+        lengths.append(step * 0.5 * (weight.ravel()[a.ravel()] + weight.ravel()[b.ravel()]))
+    graph = coo_matrix((np.concatenate(lengths), (np.concatenate(rows), np.concatenate(cols))),
+                       shape=(n * n, n * n)).tocsr()
+    g = np.clip(np.round((np.asarray(goal, dtype=float) + extent) / cell), 0, n - 1).astype(int)
+    return dijkstra(graph, directed=False, indices=int(idx[g[0], g[1]])).reshape(n, n)
+
+
+def _bilinear(field: torch.Tensor, points: torch.Tensor, extent: float,
+              cell: float) -> torch.Tensor:
+    """``field`` ``[n, n]`` (as `route_field`) at ``points`` ``[..., 2]``, bilinearly
+    (points outside the grid take its border's values)."""
+    n = field.shape[0]
+    u = ((points + extent) / cell).clamp(0.0, n - 1 - 1e-4)
+    i0 = u.floor().long()
+    f = u - i0
+    i, j = i0[..., 0], i0[..., 1]
+    fx, fy = f[..., 0], f[..., 1]
+    flat = field.reshape(-1)
+
+    def at(a, b):
+        return flat[a * n + b]
+
+    return ((1 - fx) * (1 - fy) * at(i, j) + fx * (1 - fy) * at(i + 1, j)
+            + (1 - fx) * fy * at(i, j + 1) + fx * fy * at(i + 1, j + 1))
+
+
 class LidarReward(_Reckoner):
     """Goal1's reward of predicted plans from the start state's goal lidar (module
     docstring, 4): ``goal_radius`` the goal's radius, ``goal_bonus`` the reward of an env
     step that ends inside it. Called like `LidarCost`, with the learned rewards
-    ``[E, K, H]``, which it returns unchanged when the lidar does not see the goal."""
+    ``[E, K, H]``, which it returns unchanged when the lidar does not see the goal.
+
+    With ``route=True`` the distance whose fall is rewarded is not the straight one but
+    the way to the goal around the hazards decoded from the start state (`route_field`:
+    a metre within ``hazard_radius`` of a hazard counts ``1 + route_penalty``). A plan
+    that has to back away from the goal to get round a cluster of hazards then still
+    gains: the straight distance would make it lose, and a short horizon stalls in front
+    of the cluster. The telescoped sum differs from the env's reward by the difference of
+    a potential (straight minus route distance) between the plan's two ends: shaping of
+    the kind that leaves the best policy unchanged (Ng, Harada and Russell 1999).
+    """
 
     lidar_name = "goal_lidar"
 
     def __init__(self, obs_layout: dict, dt: float, *, substeps: int = 1,
                  goal_radius: float = 0.3, goal_bonus: float = 1.0, max_dist: float = 3.0,
-                 heading: str = "gyro"):
+                 heading: str = "gyro", route: bool = False, hazard_radius: float = 0.2,
+                 route_penalty: float = 10.0, cell: float = 0.05):
         super().__init__(obs_layout, dt, substeps, max_dist, heading)
         _check_number("goal_radius", goal_radius, 0.0)
         _check_number("goal_bonus", goal_bonus, 0.0, strict=False)
+        _check_number("hazard_radius", hazard_radius, 0.0)
+        _check_number("route_penalty", route_penalty, 0.0, strict=False)
+        _check_number("cell", cell, 0.0)
+        if not isinstance(route, bool):
+            raise ValueError(f"route: got {route!r}, expected True or False")
+        if route and "hazards_lidar" not in obs_layout:
+            raise ValueError("obs_layout: route=True needs a hazard lidar")
         self.radius, self.bonus = float(goal_radius), float(goal_bonus)
+        self.route, self.hazard_radius = route, float(hazard_radius)
+        self.route_penalty, self.cell = float(route_penalty), float(cell)
+        self.extent = self.max_dist + 0.5
+        self._hazards = obs_layout.get("hazards_lidar")
+        self._cached = None     # (start state, field) of the last decision
 
     def goal(self, state: torch.Tensor) -> torch.Tensor | None:
         """The goal seen from ``state`` ``[S]``: its robot-frame position ``[2]``, or None
@@ -262,13 +336,34 @@ class LidarReward(_Reckoner):
         xy, _ = decode_lidar(readings, self.max_dist)
         return xy[int(readings.argmax())]
 
+    def field(self, state: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """The route distance to ``goal`` over the grid, for the start ``state`` (kept
+        while the planner scores the same decision again)."""
+        if self._cached is not None and torch.equal(self._cached[0], state):
+            return self._cached[1]
+        xy, found = decode_lidar(state[self._hazards], self.max_dist)
+        grid = route_field(goal.double().numpy(), xy[found].double().numpy(),
+                           self.hazard_radius, extent=self.extent, cell=self.cell,
+                           penalty=self.route_penalty)
+        field = torch.as_tensor(grid, dtype=state.dtype)
+        self._cached = (state.clone(), field)
+        return field
+
     def __call__(self, state: torch.Tensor, states: torch.Tensor,
                  learned: torch.Tensor) -> torch.Tensor:
         goal = self.goal(state)
         if goal is None:
             return learned
         horizon = states.shape[-2] - 1
-        dist = (self.path(states) - goal).norm(dim=-1)                  # [..., H*n]
-        before = torch.cat((goal.norm().expand(dist.shape[:-1] + (1,)), dist[..., :-1]), -1)
-        rewards = (before - dist) + self.bonus * (dist <= self.radius).to(dist.dtype)
+        points = self.path(states)                                      # [..., H*n, 2]
+        dist = (points - goal).norm(dim=-1)                             # [..., H*n]
+        if self.route:
+            field = self.field(state, goal)
+            togo = _bilinear(field, points, self.extent, self.cell)
+            start = _bilinear(field, torch.zeros(2, dtype=points.dtype), self.extent,
+                              self.cell)
+        else:
+            togo, start = dist, goal.norm()
+        before = torch.cat((start.expand(togo.shape[:-1] + (1,)), togo[..., :-1]), -1)
+        rewards = (before - togo) + self.bonus * (dist <= self.radius).to(dist.dtype)
         return rewards.reshape(states.shape[:-2] + (horizon, self.substeps)).sum(-1)
