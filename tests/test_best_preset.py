@@ -72,6 +72,11 @@ def test_best_preset_is_a_preset_with_its_levers():
     point = make_config("best", mode="interactive", env_id="course_lib/SafePointGoal1-v0")
     assert (point.horizon, point.obs_nearest, point.cost_features, point.cost_source) == (
         15, "hazards_lidar", "hazards_nearest", "lidar")
+    # ... and its reward, too, is read off the lidar, along a path headed by the
+    # magnetometer; the Car keeps its learned reward
+    assert (point.reward_source, point.lidar_heading, point.iterations) == (
+        "lidar", "magnetometer", 1)
+    assert (cfg.reward_source, cfg.lidar_heading) == ("model", "gyro")
     assert PRESETS["thesis"] == {}
     # elsewhere (the point mass: no lidar) the preset keeps the plain state
     assert make_config("best", mode="interactive", env_id=PM).obs_nearest is None

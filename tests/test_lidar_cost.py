@@ -188,21 +188,32 @@ def test_modes_margin_and_errors(car_drive):
         LidarCost(env.obs_layout, 0.0)
 
 
+def _wired(**overrides):
+    """The CI-sized best preset on the Car with ``overrides``: config, env, model, agent."""
+    from course_lib.mpc.loop import make_agent, make_env, make_model
+
+    cfg = make_config("best", mode="ci", env_id=CAR, **overrides)
+    env = make_env(cfg)
+    model = make_model(cfg, env.observation_space.shape[0], env.action_space.shape[0], env)
+    return cfg, env, model, make_agent(cfg, model, env.action_space, env)
+
+
+def _first_plan(env, agent, seed: int = 3):
+    obs, _ = env.reset(seed=seed)
+    agent.reset(seed=seed)
+    return obs, agent.act(obs), agent.last_info
+
+
 def test_the_planner_plans_with_the_lidar_cost_and_the_config_wires_it():
     from course_lib.mpc.loop import make_agent, make_env, make_model
 
-    cfg = make_config("best", mode="ci", env_id=CAR, cost_source="lidar", lidar_margin=0.05)
-    env = make_env(cfg)
-    model = make_model(cfg, env.observation_space.shape[0], env.action_space.shape[0], env)
-    agent = make_agent(cfg, model, env.action_space, env)
+    cfg, env, model, agent = _wired(cost_source="lidar", lidar_margin=0.05)
     lc = agent.planner.cost_fn
     assert isinstance(lc, LidarCost) and lc.substeps == 4 and lc.mode == "replace"
     assert lc.radius == pytest.approx(0.25) and lc.dt == pytest.approx(4 * 0.04)
     assert make_agent(cfg.replace(cost_source="model"), model, env.action_space,
                       env).planner.cost_fn is None
-    obs, _ = env.reset(seed=3)
-    agent.reset(seed=3)
-    a1, info = agent.act(obs), agent.last_info
+    obs, a1, info = _first_plan(env, agent)
     # the planner's costs are the lidar's: re-score the chosen sequence by hand
     s = torch.tensor(obs, dtype=torch.float32)
     seq = torch.tensor(info.chosen)[None]
@@ -297,19 +308,14 @@ def test_the_lidar_reward_counts_the_goal_and_falls_back_when_it_is_unseen(point
 
 
 def test_the_config_wires_the_lidar_reward_into_the_planner():
-    from course_lib.mpc.loop import make_agent, make_env, make_model
+    from course_lib.mpc.loop import make_agent
 
-    cfg = make_config("best", mode="ci", env_id=CAR, reward_source="lidar")
-    env = make_env(cfg)
-    model = make_model(cfg, env.observation_space.shape[0], env.action_space.shape[0], env)
-    agent = make_agent(cfg, model, env.action_space, env)
+    cfg, env, model, agent = _wired(reward_source="lidar")
     lr = agent.planner.reward_fn
     assert isinstance(lr, LidarReward) and lr.substeps == 4 and lr.radius == 0.3
     assert make_agent(cfg.replace(reward_source="model"), model, env.action_space,
                       env).planner.reward_fn is None
-    obs, _ = env.reset(seed=3)
-    agent.reset(seed=3)
-    a1, info = agent.act(obs), agent.last_info
+    obs, a1, info = _first_plan(env, agent)
     s = torch.tensor(obs, dtype=torch.float32)
     from course_lib.planners import rollout
 
