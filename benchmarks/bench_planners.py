@@ -13,7 +13,9 @@ Measures, on the CPU:
    their own, the cost from the next nearest reading) and what issue 10's planner options
    add to it: a value past the horizon, iCEM's coloured noise and kept elites, the checked
    mean, the cost read off the lidar along the predicted path (`LidarCost`), that cost
-   and the reward read off the goal lidar (`LidarReward`) together, and an ensemble of 5 members in place of the one network.
+   and the reward read off the goal lidar (`LidarReward`) together, the same with the
+   reward of the way round the hazards (``route=True``: a grid Dijkstra per decision),
+   and an ensemble of 5 members in place of the one network.
 
 Timings are medians over repeated decisions after a warm-up. Not part of the test suite.
 """
@@ -77,6 +79,7 @@ def option_table() -> dict:
     car = NearestReading(course_lib.make("course_lib/SafeCarGoal1-v0"), "hazards_lidar")
     lidar = LidarCost(car.obs_layout, car.dt * 4, substeps=4, margin=0.05)
     goal = LidarReward(car.obs_layout, car.dt * 4, substeps=4)
+    route = LidarReward(car.obs_layout, car.dt * 4, substeps=4, route=True, hazard_radius=0.25)
 
     config = ModelConfig(hidden_sizes=(200, 200, 200), separate_reward=True,
                          separate_cost=True, cost_head="classifier", cost_input="next_state",
@@ -95,6 +98,7 @@ def option_table() -> dict:
             ("checked", {"return_mode": "checked"}, Objective(), None),
             ("lidar_cost", {"cost_fn": lidar}, Objective(), None),
             ("lidar_cost_reward", {"cost_fn": lidar, "reward_fn": goal}, Objective(), None),
+            ("lidar_cost_route", {"cost_fn": lidar, "reward_fn": route}, Objective(), None),
             ("ensemble5", {}, Objective(), None)):
         planner = CEM(ensemble if name == "ensemble5" else model, LOW, HIGH, horizon=10,
                       n_samples=400, n_elites=40,

@@ -28,7 +28,8 @@ from course_lib.results import (
 )
 
 PLANNER_NAMES = {"rs": "MPC-RS", "cem": "MPC-CEM", "rce": "MPC robust CEM"}
-KEEP = ("config.json", "progress.csv", "summary.json", "evaluation.json", "fork.json")
+KEEP = ("config.json", "progress.csv", "summary.json", "evaluation.json", "fork.json",
+        "versions.json")
 
 
 def collect(src_root, dst_root) -> list[Path]:

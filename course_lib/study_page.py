@@ -281,11 +281,12 @@ LEVER_GROUPS = {
                                  "a little from the 4.0.1 of the earlier runs), the learned "
                                  "reward against "
                                  "the reward read off the goal lidar along a path whose "
-                                 "heading is read off the predicted magnetometer (lesson 24)",
+                                 "heading is read off the predicted magnetometer (lesson 23); "
+                                 "'none' is the preset as it was before that lesson",
     "levers_car_reward.jsonl": "SafeCarGoal1: the best preset's Car models after the random "
                                "phase (`car_first_s*`: `car_best_lidar_s*`'s config and "
                                "seeds, rerun under MuJoCo 4.1.0), the same changes as on the "
-                               "Point (lesson 24)",
+                               "Point (lesson 23); 'none' is the Car preset as it is",
 }
 
 
@@ -566,8 +567,10 @@ def _target_line(runs: list[Path], targets: dict[str, float] = TARGET_RETURN,
     # a fork with changes is a paired probe, not a new run; one without continues its
     # source, and then stands in for it (its rounds include the source's)
     source = {r: continued_from(r) for r in runs}
+    # (a run with no evaluation episodes only fitted models for the lever tables)
     best = [r for r in runs if _is_best(_preset_config(r), mode)
-            and (fork_record(r) is None or source[r])]
+            and (fork_record(r) is None or source[r])
+            and _preset_config(r).get("eval_episodes", 1) > 0]
     continued = {source[r] for r in best if source[r]}
     best = [r for r in best if r.name not in continued]
     if not best:

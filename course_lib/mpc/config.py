@@ -354,7 +354,7 @@ ENV_REFINEMENTS: dict[str, dict[str, dict]] = {
         # cost as on the Car (an eighth of the learned cost's at equal return, lesson 22).
         # Its learned reward held it to return 7-11 even with no cost at all; the reward
         # read off the goal lidar along a path headed by the predicted magnetometer
-        # (lesson 24) doubles that on the same models. The random phase only, as the Car
+        # (lesson 23) raises it by half on the same models. The random phase only, as the Car
         # (a round with the lidar's cost lowered the return on the one seed that had it).
         "course_lib/SafePointGoal1-v0": {**_NEAREST, "horizon": 15, "cost_source": "lidar",
                                          "lidar_margin": 0.05, "reward_source": "lidar",
