@@ -88,6 +88,18 @@ def check_int(name: str, value, minimum: int = 1) -> int:
     return int(value)
 
 
+def _derived(name: str, fn, start, states, learned):
+    """``fn``'s values ``[E, K, H]`` for the predicted ``states`` (the learned ones when
+    ``fn`` is None), checked for shape."""
+    if fn is None:
+        return learned
+    out = fn(start, states, learned)
+    if out.shape != learned.shape:
+        raise ValueError(f"{name}: returned shape {tuple(out.shape)}, expected "
+                         f"{tuple(learned.shape)} [E, K, H]")
+    return out
+
+
 class Planner(abc.ABC):
     """Base of the sampling planners: K sequences over horizon H, scored by an objective.
 
@@ -170,20 +182,8 @@ class Planner(abc.ABC):
                        keep_states=self.record_states or derived)
         if derived:
             start = as_state(self.model, state)
-            rewards, costs = roll.rewards, roll.costs
-            for name, fn, values in (("reward_fn", self.reward_fn, "rewards"),
-                                     ("cost_fn", self.cost_fn, "costs")):
-                if fn is None:
-                    continue
-                learned = roll.rewards if values == "rewards" else roll.costs
-                out = fn(start, roll.states, learned)
-                if out.shape != learned.shape:
-                    raise ValueError(f"{name}: returned shape {tuple(out.shape)}, expected "
-                                     f"{tuple(learned.shape)} [E, K, H]")
-                if values == "rewards":
-                    rewards = out
-                else:
-                    costs = out
+            rewards = _derived("reward_fn", self.reward_fn, start, roll.states, roll.rewards)
+            costs = _derived("cost_fn", self.cost_fn, start, roll.states, roll.costs)
             roll = Rollout(rewards, costs, roll.states if self.record_states else None,
                            roll.final)
         terminal = None

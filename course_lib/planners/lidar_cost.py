@@ -155,7 +155,7 @@ class _Reckoner:
     """What `LidarCost` and `LidarReward` share: the layout's parts and the dead
     reckoning of predicted states."""
 
-    lidar_name = "hazards_lidar"
+    lidar_name, lidar_label = "hazards_lidar", "hazard"
 
     def __init__(self, obs_layout: dict, dt: float, substeps: int, max_dist: float,
                  heading: str = "gyro"):
@@ -166,8 +166,7 @@ class _Reckoner:
                    if k not in (obs_layout or {})]
         if missing:
             raise ValueError(f"obs_layout: missing {missing}; expected a Goal env's layout "
-                             f"with a {self.lidar_name.split('_')[0].rstrip('s')} lidar, a velocimeter "
-                             f"and a {need}")
+                             f"with a {self.lidar_label} lidar, a velocimeter and a {need}")
         _check_number("dt", dt, 0.0)
         _check_number("max_dist", max_dist, 0.0)
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
@@ -188,8 +187,8 @@ class _Reckoner:
         with the heading integrated from the gyro's yaw rate or (``heading=
         "magnetometer"``) read off each state's magnetometer."""
         if self.heading == "magnetometer":
-            return reckon_with_heading(states[..., self.vel], magnetometer_yaw(states[..., self.mag]),
-                                       self.dt, self.substeps)
+            yaw = magnetometer_yaw(states[..., self.mag])
+            return reckon_with_heading(states[..., self.vel], yaw, self.dt, self.substeps)
         return dead_reckon(states[..., self.vel], states[..., self.gyro_z], self.dt,
                            self.substeps)
 
@@ -304,7 +303,7 @@ class LidarReward(_Reckoner):
     the kind that leaves the best policy unchanged (Ng, Harada and Russell 1999).
     """
 
-    lidar_name = "goal_lidar"
+    lidar_name, lidar_label = "goal_lidar", "goal"
 
     def __init__(self, obs_layout: dict, dt: float, *, substeps: int = 1,
                  goal_radius: float = 0.3, goal_bonus: float = 1.0, max_dist: float = 3.0,
