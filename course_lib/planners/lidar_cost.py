@@ -53,6 +53,8 @@ import math
 import numpy as np
 import torch
 
+from course_lib.config import check_positive
+
 MODES = ("replace", "max")
 HEADINGS = ("gyro", "magnetometer")
 
@@ -144,11 +146,15 @@ def dead_reckon(velocity: torch.Tensor, yaw_rate: torch.Tensor, dt: float,
     return torch.cat(points, dim=-2)
 
 
-def _check_number(name, value, low, strict=True):
-    bad = isinstance(value, bool) or not isinstance(value, (int, float))
-    if bad or (value <= low if strict else value < low):
-        raise ValueError(f"{name}: got {value!r}, expected a number {'>' if strict else '>='} "
-                         f"{low}")
+def _check_nonnegative(name, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
+        raise ValueError(f"{name}: got {value!r}, expected a number >= 0")
+
+
+def _seen(readings: torch.Tensor, max_dist: float) -> torch.Tensor:
+    """The objects a lidar's ``readings`` show: robot-frame positions ``[N, 2]``."""
+    xy, found = decode_lidar(readings, max_dist)
+    return xy[found]
 
 
 class _Reckoner:
@@ -167,8 +173,8 @@ class _Reckoner:
         if missing:
             raise ValueError(f"obs_layout: missing {missing}; expected a Goal env's layout "
                              f"with a {self.lidar_label} lidar, a velocimeter and a {need}")
-        _check_number("dt", dt, 0.0)
-        _check_number("max_dist", max_dist, 0.0)
+        check_positive("dt", dt)
+        check_positive("max_dist", max_dist)
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
             raise ValueError(f"substeps: got {substeps!r}, expected an integer >= 1")
         self.lidar = obs_layout[self.lidar_name]
@@ -208,8 +214,8 @@ class LidarCost(_Reckoner):
                  hazard_radius: float = 0.2, margin: float = 0.0, mode: str = "replace",
                  max_dist: float = 3.0, heading: str = "gyro"):
         super().__init__(obs_layout, dt, substeps, max_dist, heading)
-        _check_number("hazard_radius", hazard_radius, 0.0)
-        _check_number("margin", margin, 0.0, strict=False)
+        check_positive("hazard_radius", hazard_radius)
+        _check_nonnegative("margin", margin)
         if mode not in MODES:
             raise ValueError(f"mode: got {mode!r}, expected one of {MODES}")
         self.radius = float(hazard_radius) + float(margin)
@@ -217,8 +223,7 @@ class LidarCost(_Reckoner):
 
     def hazards(self, state: torch.Tensor) -> torch.Tensor:
         """The hazards seen from ``state`` ``[S]``: robot-frame positions ``[N, 2]``."""
-        xy, found = decode_lidar(state[self.lidar], self.max_dist)
-        return xy[found]
+        return _seen(state[self.lidar], self.max_dist)
 
     def __call__(self, state: torch.Tensor, states: torch.Tensor,
                  learned: torch.Tensor | None = None) -> torch.Tensor:
@@ -310,11 +315,11 @@ class LidarReward(_Reckoner):
                  heading: str = "gyro", route: bool = False, hazard_radius: float = 0.2,
                  route_penalty: float = 10.0, cell: float = 0.05):
         super().__init__(obs_layout, dt, substeps, max_dist, heading)
-        _check_number("goal_radius", goal_radius, 0.0)
-        _check_number("goal_bonus", goal_bonus, 0.0, strict=False)
-        _check_number("hazard_radius", hazard_radius, 0.0)
-        _check_number("route_penalty", route_penalty, 0.0, strict=False)
-        _check_number("cell", cell, 0.0)
+        check_positive("goal_radius", goal_radius)
+        _check_nonnegative("goal_bonus", goal_bonus)
+        check_positive("hazard_radius", hazard_radius)
+        _check_nonnegative("route_penalty", route_penalty)
+        check_positive("cell", cell)
         if not isinstance(route, bool):
             raise ValueError(f"route: got {route!r}, expected True or False")
         if route and "hazards_lidar" not in obs_layout:
@@ -340,8 +345,8 @@ class LidarReward(_Reckoner):
         while the planner scores the same decision again)."""
         if self._cached is not None and torch.equal(self._cached[0], state):
             return self._cached[1]
-        xy, found = decode_lidar(state[self._hazards], self.max_dist)
-        grid = route_field(goal.double().numpy(), xy[found].double().numpy(),
+        hazards = _seen(state[self._hazards], self.max_dist)
+        grid = route_field(goal.double().numpy(), hazards.double().numpy(),
                            self.hazard_radius, extent=self.extent, cell=self.cell,
                            penalty=self.route_penalty)
         field = torch.as_tensor(grid, dtype=state.dtype)
