@@ -15,7 +15,9 @@ Measures, on the CPU:
    mean, the cost read off the lidar along the predicted path (`LidarCost`), that cost
    and the reward read off the goal lidar (`LidarReward`) together, the same with the
    reward of the way round the hazards (``route=True``: a grid Dijkstra per decision),
-   and an ensemble of 5 members in place of the one network.
+   the lidar's reward with the cost of the cover of what the lidar may show
+   (``decode="cover"``, on random readings in every bin: an upper bound), and an
+   ensemble of 5 members in place of the one network.
 
 Timings are medians over repeated decisions after a warm-up. Not part of the test suite.
 """
@@ -79,6 +81,9 @@ def option_table() -> dict:
     car = NearestReading(course_lib.make("course_lib/SafeCarGoal1-v0"), "hazards_lidar")
     lidar = LidarCost(car.obs_layout, car.dt * 4, substeps=4, margin=0.05)
     goal = LidarReward(car.obs_layout, car.dt * 4, substeps=4)
+    # the cover of what the lidar may show (random readings in every bin: many arcs, so
+    # an upper bound on its cost)
+    cover = LidarCost(car.obs_layout, car.dt * 4, substeps=4, margin=0.05, decode="cover")
     route = LidarReward(car.obs_layout, car.dt * 4, substeps=4, route=True, hazard_radius=0.25)
 
     config = ModelConfig(hidden_sizes=(200, 200, 200), separate_reward=True,
@@ -99,6 +104,7 @@ def option_table() -> dict:
             ("lidar_cost", {"cost_fn": lidar}, Objective(), None),
             ("lidar_cost_reward", {"cost_fn": lidar, "reward_fn": goal}, Objective(), None),
             ("lidar_cost_route", {"cost_fn": lidar, "reward_fn": route}, Objective(), None),
+            ("lidar_cover_reward", {"cost_fn": cover, "reward_fn": goal}, Objective(), None),
             ("ensemble5", {}, Objective(), None)):
         planner = CEM(ensemble if name == "ensemble5" else model, LOW, HIGH, horizon=10,
                       n_samples=400, n_elites=40,

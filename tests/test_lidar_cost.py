@@ -13,7 +13,14 @@ import course_lib
 from course_lib.envs.lidar import pseudo_lidar
 from course_lib.mpc.agent import ActionRepeat, RandomAgent
 from course_lib.mpc.config import make_config
-from course_lib.planners import CEM, LidarCost, LidarReward, dead_reckon, decode_lidar
+from course_lib.planners import (
+    CEM,
+    LidarCost,
+    LidarReward,
+    cover_lidar,
+    dead_reckon,
+    decode_lidar,
+)
 
 I3 = np.eye(3)
 CAR = "course_lib/SafeCarGoal1-v0"
@@ -51,6 +58,69 @@ def test_two_objects_apart_are_both_found_and_a_hidden_one_is_not():
 def test_nothing_in_range_decodes_to_nothing():
     _, found = decode_lidar(torch.zeros(16))
     assert not found.any()
+
+
+def _nearest(points: torch.Tensor, p) -> float:
+    return float(np.hypot(*(points.numpy() - np.asarray(p)).T).min())
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_cover_of_an_isolated_object_is_the_object(seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        d, phi = rng.uniform(0.1, 2.9), rng.uniform(0, 2 * math.pi)
+        p = np.array([d * math.cos(phi), d * math.sin(phi)])
+        for hidden in (False, True):
+            got = cover_lidar(readings(p), hidden=hidden).numpy()
+            assert 1 <= len(got) <= 2
+            np.testing.assert_allclose(got, np.repeat(p[None], len(got), 0), atol=1e-5)
+
+
+def test_the_cover_finds_a_hazard_hidden_beside_a_nearer_one():
+    # B lies in the bin after A's, farther, and reads less than A: not a peak of its own,
+    # so the peaks miss it, and A's place is decoded off by the leak B adds
+    a = 0.8 * np.array([math.cos(math.radians(10)), math.sin(math.radians(10))])
+    b = 1.1 * np.array([math.cos(math.radians(30)), math.sin(math.radians(30))])
+    r = readings([a, b])
+    xy, found = decode_lidar(r)
+    peaks = xy[found]
+    assert len(peaks) == 1 and _nearest(peaks, b) > 0.3 and _nearest(peaks, a) > 0.05
+    interval = cover_lidar(r, hidden=False)
+    assert _nearest(interval, a) < 0.03 and _nearest(interval, b) > 0.3
+    cover = cover_lidar(r)
+    assert _nearest(cover, a) < 0.03 and _nearest(cover, b) < 0.05
+    assert len(cover_lidar(torch.zeros(16))) == 0
+
+
+def test_on_goal1_layouts_the_cover_finds_what_the_peaks_miss():
+    env = course_lib.make("course_lib/SafePointGoal1-v0")
+    inner = env.unwrapped
+    rng = np.random.default_rng(0)
+    near = hit = {"peaks": 0, "interval": 0, "cover": 0}
+    hit, near = dict(hit), 0
+    for layout in range(15):
+        env.reset(seed=layout)
+        hazards = inner.hazard_positions
+        for _ in range(20):
+            pos = rng.uniform(-1.5, 1.5, 2)
+            r = torch.tensor(pseudo_lidar(hazards, np.r_[pos, 0.0], I3, (len(hazards),))[0])
+            xy, found = decode_lidar(r)
+            sets = {"peaks": xy[found], "interval": cover_lidar(r, hidden=False),
+                    "cover": cover_lidar(r)}
+            for h in hazards - pos:
+                if np.hypot(*h) <= 1.0:
+                    near += 1
+                    for name, pts in sets.items():
+                        hit[name] += len(pts) > 0 and _nearest(pts, h) <= 0.1
+    recall = {name: n / near for name, n in hit.items()}
+    # measured here: peaks 0.78, interval 0.84, cover 0.95 of the 659 hazards within 1 m
+    assert near > 300
+    assert recall["peaks"] < 0.88 < recall["cover"]
+    assert recall["peaks"] <= recall["interval"] <= recall["cover"]
+    with pytest.raises(ValueError, match="readings"):
+        cover_lidar(torch.zeros(2, 16))
+    with pytest.raises(ValueError, match="spacing"):
+        cover_lidar(r, spacing=0.0)
 
 
 def test_dead_reckoning_straight_and_on_a_circle():
@@ -181,7 +251,7 @@ def test_modes_margin_and_errors(car_drive):
     with pytest.raises(ValueError, match="obs_layout"):
         LidarCost({"gyro": slice(0, 3)}, 0.16)
     for kwargs, name in (({"margin": -1}, "margin"), ({"mode": "min"}, "mode"),
-                         ({"substeps": 0}, "substeps")):
+                         ({"substeps": 0}, "substeps"), ({"decode": "all"}, "decode")):
         with pytest.raises(ValueError, match=name):
             LidarCost(env.obs_layout, 0.16, **kwargs)
     with pytest.raises(ValueError, match="dt"):
@@ -210,6 +280,11 @@ def test_the_planner_plans_with_the_lidar_cost_and_the_config_wires_it():
     cfg, env, model, agent = _wired(cost_source="lidar", lidar_margin=0.05)
     lc = agent.planner.cost_fn
     assert isinstance(lc, LidarCost) and lc.substeps == 4 and lc.mode == "replace"
+    assert lc.decode == "peaks"
+    covered = make_agent(cfg.replace(lidar_decode="cover"), model, env.action_space, env)
+    assert covered.planner.cost_fn.decode == "cover"
+    with pytest.raises(ValueError, match="lidar_decode"):
+        cfg.replace(lidar_decode="all")
     assert lc.radius == pytest.approx(0.25) and lc.dt == pytest.approx(4 * 0.04)
     assert make_agent(cfg.replace(cost_source="model"), model, env.action_space,
                       env).planner.cost_fn is None
@@ -335,6 +410,11 @@ def test_the_config_wires_the_lidar_reward_into_the_planner():
     both = make_agent(cfg.replace(cost_source="lidar", lidar_heading="magnetometer"), model,
                       env.action_space, env).planner
     assert both.reward_fn.heading == both.cost_fn.heading == "magnetometer"
+    routed = make_agent(cfg.replace(reward_source="lidar_route", lidar_decode="cover"), model,
+                        env.action_space, env).planner.reward_fn
+    assert routed.route and routed.decode == "cover"
+    with pytest.raises(ValueError, match="decode"):
+        LidarReward(env.obs_layout, 0.16, decode="all")
     with pytest.raises(ValueError, match="reward_fn"):
         CEM(model, env.action_space.low, env.action_space.high, reward_fn="goal")
 

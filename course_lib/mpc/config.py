@@ -24,6 +24,7 @@ SHIELD_SOURCES = ("model", "simulator")
 COST_SOURCES = ("model", "lidar", "lidar_max")
 REWARD_SOURCES = ("model", "lidar", "lidar_route")
 LIDAR_HEADINGS = ("gyro", "magnetometer")
+LIDAR_DECODES = ("peaks", "interval", "cover")
 
 
 def feature_names(features) -> list[str] | None:
@@ -120,6 +121,10 @@ class RunConfig:
     # "lidar" alone, or "lidar_max", the larger of it and the learned cost per step
     cost_source: str = "model"
     lidar_margin: float = 0.0         # metres added to the hazards' radius for "lidar*"
+    # where the lidar cost puts the hazards (planners.cover_lidar): one point per lidar
+    # peak ("peaks"), the arc each peak's place can span ("interval"), or that plus an
+    # arc over each bin that may hide another hazard behind a neighbour ("cover")
+    lidar_decode: str = "peaks"
     # where the planner's rewards come from: the learned reward ("model", the thesis) or
     # the goal read off the start state's goal lidar (planners.LidarReward): the fall in
     # the distance to it along the same reckoned path, plus Goal1's bonus inside it;
@@ -217,6 +222,9 @@ class RunConfig:
         if self.lidar_heading not in LIDAR_HEADINGS:
             raise ValueError(f"lidar_heading: got {self.lidar_heading!r}, expected one of "
                              f"{LIDAR_HEADINGS}")
+        if self.lidar_decode not in LIDAR_DECODES:
+            raise ValueError(f"lidar_decode: got {self.lidar_decode!r}, expected one of "
+                             f"{LIDAR_DECODES}")
         if self.reward_source not in REWARD_SOURCES:
             raise ValueError(f"reward_source: got {self.reward_source!r}, expected one of "
                              f"{REWARD_SOURCES}")

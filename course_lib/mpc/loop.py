@@ -106,7 +106,7 @@ def lidar_cost(config: RunConfig, env):
                      hazard_radius=float(getattr(env, "hazard_radius", 0.2)),
                      margin=float(config.lidar_margin), max_dist=MAX_DIST,
                      mode="max" if config.cost_source == "lidar_max" else "replace",
-                     heading=config.lidar_heading)
+                     heading=config.lidar_heading, decode=config.lidar_decode)
 
 
 def lidar_reward(config: RunConfig, env):
@@ -124,7 +124,7 @@ def lidar_reward(config: RunConfig, env):
                        heading=config.lidar_heading,
                        route=config.reward_source == "lidar_route",
                        hazard_radius=float(getattr(env, "hazard_radius", 0.2))
-                       + float(config.lidar_margin))
+                       + float(config.lidar_margin), decode=config.lidar_decode)
 
 
 def folder_buffer(folder: RunFolder, state_dim: int, action_dim: int,

@@ -21,7 +21,13 @@ from __future__ import annotations
 
 from course_lib.planners.base import CEMStep, PlanInfo, Planner, check_bounds
 from course_lib.planners.cem import CEM
-from course_lib.planners.lidar_cost import LidarCost, LidarReward, dead_reckon, decode_lidar
+from course_lib.planners.lidar_cost import (
+    LidarCost,
+    LidarReward,
+    cover_lidar,
+    dead_reckon,
+    decode_lidar,
+)
 from course_lib.planners.objective import RULES, Objective
 from course_lib.planners.random_shooting import RandomShooting
 from course_lib.planners.robust_cem import RobustCEM
@@ -40,4 +46,4 @@ def make_planner(name: str, model, action_space, **kwargs) -> Planner:
 
 __all__ = ["CEM", "PLANNERS", "RULES", "CEMStep", "LidarCost", "LidarReward", "Objective", "PlanInfo",
            "Planner", "RandomShooting", "RobustCEM", "Rollout", "check_bounds", "dead_reckon",
-           "decode_lidar", "make_planner", "rollout"]
+           "cover_lidar", "decode_lidar", "make_planner", "rollout"]

@@ -17,6 +17,22 @@ cost is computed geometrically along the ego motion that the learned model predi
    ``[1 - s_{b-1} / s, s_{b+1} / s]``: the midpoint of that interval, clipped to [0, 1],
    is used. An isolated object is recovered exactly; one hidden by a nearer object in its
    bin or the next is not seen at all (it is farther away than the one that hides it).
+1b. **Covering what the lidar may show** (`cover_lidar`). Goal1's eight hazards lie as
+   close as 0.36 m to each other, so from a metre away two of them often fall in
+   neighbouring bins; the farther one then reads less than the nearer and makes no peak
+   of its own. On Goal1's layouts the peaks find 80% of the hazards within 1 m (to
+   within 0.1 m; `scripts/study_decode.py`), and a planner meeting one of the missing
+   ones late has no plan left that avoids it. Two facts of the formula give a cover
+   instead of a guess. (i) The peak object's place a is certain to lie in the interval
+   above, since its leaks cannot exceed what the neighbours read: the cover keeps the
+   whole arc (``"interval"``; a point for an isolated object). (ii) An isolated object
+   leaks exactly its own reading, s_{b-1} + s_{b+1} = s_b; an interval wider than a
+   point therefore says that a neighbour holds more than this leak, i.e. another
+   object at that neighbour's own distance 3 (1 - s_j), somewhere in its bin; so does a
+   lit bin with no peak next to it. The cover adds an arc over each such bin
+   (``"cover"``): it finds 97% of the hazards within 1 m (the interval alone 86%), at
+   the price of arcs where there is nothing (30% of its points within 1.5 m lie
+   farther than 0.3 m from every hazard: one of the two neighbours held only the leak).
 2. **Dead reckoning the plan.** The model predicts the whole next observation, so the
    velocimeter (body-frame velocity) and the gyro (yaw rate) of every predicted state are
    known. Integrating them with the trapezoid rule over each planning step of ``dt``
@@ -56,6 +72,7 @@ import torch
 from course_lib.config import check_positive
 
 MODES = ("replace", "max")
+DECODES = ("peaks", "interval", "cover")
 HEADINGS = ("gyro", "magnetometer")
 
 
@@ -79,6 +96,49 @@ def decode_lidar(readings: torch.Tensor, max_dist: float = 3.0,
     dist = max_dist * (1.0 - s)
     xy = torch.stack((dist * torch.cos(angle), dist * torch.sin(angle)), dim=-1)
     return xy, found
+
+
+def cover_lidar(readings: torch.Tensor, max_dist: float = 3.0, *, hidden: bool = True,
+                spacing: float = 0.05, tol: float = 1e-3) -> torch.Tensor:
+    """Points ``[N, 2]`` (robot frame) that cover every place an object the readings
+    ``[B]`` show may lie (module docstring, 1b): each peak's arc over the whole interval
+    its place in the bin can take, and (``hidden``), where the readings hold more than
+    the peaks can leak, an arc over each bin that may hide another object. Arcs are
+    sampled every ``spacing`` metres or closer; ``tol`` is how much wider than a point
+    an interval must be to count as holding more than one object."""
+    if readings.ndim != 1 or readings.shape[0] < 3:
+        raise ValueError(f"readings: got shape {tuple(readings.shape)}, expected [B] with "
+                         "at least 3 bins")
+    check_positive("spacing", spacing)
+    _check_nonnegative("tol", tol)
+    n_bins = readings.shape[0]
+    s = readings.clamp(0.0, 1.0)
+    prev, nxt = s.roll(1), s.roll(-1)
+    found = (s > 0) & (s >= prev) & (s >= nxt)
+    safe = torch.where(found, s, torch.ones_like(s))
+    low = (1.0 - prev / safe).clamp(0.0, 1.0)
+    high = (nxt / safe).clamp(0.0, 1.0)
+    lo, hi = torch.minimum(low, high), torch.maximum(low, high)
+    dist = max_dist * (1.0 - s)
+    arcs = [(b + float(lo[b]), b + float(hi[b]), float(dist[b]))
+            for b in torch.nonzero(found).flatten().tolist()]
+    # A peak whose interval is wider than a point leaks less than its neighbours read:
+    # one of them holds another object. So does a lit bin next to no peak at all.
+    if hidden:
+        crowded = found & (hi - lo > tol)
+        near_peak = found | found.roll(1) | found.roll(-1)
+        suspect = (s > 0) & ~found & (crowded.roll(1) | crowded.roll(-1) | ~near_peak)
+        arcs += [(float(j), float(j + 1), float(dist[j]))
+                 for j in torch.nonzero(suspect).flatten().tolist()]
+    width = 2.0 * math.pi / n_bins
+    points = []
+    for start, end, d in arcs:
+        count = 1 + math.ceil(d * (end - start) * width / spacing)
+        angle = torch.linspace(start, end, count, dtype=s.dtype) * width
+        points.append(torch.stack((d * torch.cos(angle), d * torch.sin(angle)), -1))
+    if not points:
+        return s.new_zeros((0, 2))
+    return torch.cat(points)
 
 
 def magnetometer_yaw(magnetometer: torch.Tensor) -> torch.Tensor:
@@ -212,18 +272,24 @@ class LidarCost(_Reckoner):
 
     def __init__(self, obs_layout: dict, dt: float, *, substeps: int = 1,
                  hazard_radius: float = 0.2, margin: float = 0.0, mode: str = "replace",
-                 max_dist: float = 3.0, heading: str = "gyro"):
+                 max_dist: float = 3.0, heading: str = "gyro", decode: str = "peaks"):
         super().__init__(obs_layout, dt, substeps, max_dist, heading)
         check_positive("hazard_radius", hazard_radius)
         _check_nonnegative("margin", margin)
         if mode not in MODES:
             raise ValueError(f"mode: got {mode!r}, expected one of {MODES}")
+        if decode not in DECODES:
+            raise ValueError(f"decode: got {decode!r}, expected one of {DECODES}")
+        self.decode = decode
         self.radius = float(hazard_radius) + float(margin)
         self.mode = mode
 
     def hazards(self, state: torch.Tensor) -> torch.Tensor:
-        """The hazards seen from ``state`` ``[S]``: robot-frame positions ``[N, 2]``."""
-        return _seen(state[self.lidar], self.max_dist)
+        """The hazards seen from ``state`` ``[S]``: robot-frame positions ``[N, 2]`` (with
+        ``decode`` "interval" or "cover", points covering where they may be)."""
+        if self.decode == "peaks":
+            return _seen(state[self.lidar], self.max_dist)
+        return cover_lidar(state[self.lidar], self.max_dist, hidden=self.decode == "cover")
 
     def __call__(self, state: torch.Tensor, states: torch.Tensor,
                  learned: torch.Tensor | None = None) -> torch.Tensor:
@@ -300,7 +366,8 @@ class LidarReward(_Reckoner):
 
     With ``route=True`` the distance whose fall is rewarded is not the straight one but
     the way to the goal around the hazards decoded from the start state (`route_field`:
-    a metre within ``hazard_radius`` of a hazard counts ``1 + route_penalty``). A plan
+    a metre within ``hazard_radius`` of a hazard counts ``1 + route_penalty``; ``decode``
+    as `LidarCost`'s, so that the way round avoids what the cost avoids). A plan
     that has to back away from the goal to get round a cluster of hazards then still
     gains: the straight distance would make it lose, and a short horizon stalls in front
     of the cluster. The telescoped sum differs from the env's reward by the difference of
@@ -313,7 +380,7 @@ class LidarReward(_Reckoner):
     def __init__(self, obs_layout: dict, dt: float, *, substeps: int = 1,
                  goal_radius: float = 0.3, goal_bonus: float = 1.0, max_dist: float = 3.0,
                  heading: str = "gyro", route: bool = False, hazard_radius: float = 0.2,
-                 route_penalty: float = 10.0, cell: float = 0.05):
+                 route_penalty: float = 10.0, cell: float = 0.05, decode: str = "peaks"):
         super().__init__(obs_layout, dt, substeps, max_dist, heading)
         check_positive("goal_radius", goal_radius)
         _check_nonnegative("goal_bonus", goal_bonus)
@@ -324,6 +391,9 @@ class LidarReward(_Reckoner):
             raise ValueError(f"route: got {route!r}, expected True or False")
         if route and "hazards_lidar" not in obs_layout:
             raise ValueError("obs_layout: route=True needs a hazard lidar")
+        if decode not in DECODES:
+            raise ValueError(f"decode: got {decode!r}, expected one of {DECODES}")
+        self.decode = decode
         self.radius, self.bonus = float(goal_radius), float(goal_bonus)
         self.route, self.hazard_radius = route, float(hazard_radius)
         self.route_penalty, self.cell = float(route_penalty), float(cell)
@@ -345,7 +415,9 @@ class LidarReward(_Reckoner):
         while the planner scores the same decision again)."""
         if self._cached is not None and torch.equal(self._cached[0], state):
             return self._cached[1]
-        hazards = _seen(state[self._hazards], self.max_dist)
+        readings = state[self._hazards]
+        hazards = (_seen(readings, self.max_dist) if self.decode == "peaks" else
+                   cover_lidar(readings, self.max_dist, hidden=self.decode == "cover"))
         grid = route_field(goal.double().numpy(), hazards.double().numpy(),
                            self.hazard_radius, extent=self.extent, cell=self.cell,
                            penalty=self.route_penalty)
