@@ -28,11 +28,14 @@ cost is computed geometrically along the ego motion that the learned model predi
    whole arc (``"interval"``; a point for an isolated object). (ii) An isolated object
    leaks exactly its own reading, s_{b-1} + s_{b+1} = s_b; an interval wider than a
    point therefore says that a neighbour holds more than this leak, i.e. another
-   object at that neighbour's own distance 3 (1 - s_j), somewhere in its bin; so does a
-   lit bin with no peak next to it. The cover adds an arc over each such bin
-   (``"cover"``): it finds 97% of the hazards within 1 m (the interval alone 86%), at
-   the price of arcs where there is nothing (30% of its points within 1.5 m lie
-   farther than 0.3 m from every hazard: one of the two neighbours held only the leak).
+   object at that neighbour's own distance 3 (1 - s_j); so does a lit bin with no peak
+   next to it. Within bin j such an object lies where its own leaks fit what bin j's
+   neighbours read (the same interval, now with s_j; the side of a brighter neighbour
+   bounds nothing), and where nowhere fits, bin j shows only a leak. The cover adds that
+   arc of each such bin (``"cover"``): it finds 97% of the hazards within 1 m (the
+   interval alone 86%), at the price of arcs where there is nothing (20% of its points
+   within 1.5 m lie farther than 0.3 m from every hazard: one of the two neighbours
+   held only the leak; 30% with an arc over the whole bin).
 2. **Dead reckoning the plan.** The model predicts the whole next observation, so the
    velocimeter (body-frame velocity) and the gyro (yaw rate) of every predicted state are
    known. Integrating them with the trapezoid rule over each planning step of ``dt``
@@ -115,7 +118,9 @@ def cover_lidar(readings: torch.Tensor, max_dist: float = 3.0, *, hidden: bool =
     s = readings.clamp(0.0, 1.0)
     prev, nxt = s.roll(1), s.roll(-1)
     found = (s > 0) & (s >= prev) & (s >= nxt)
-    safe = torch.where(found, s, torch.ones_like(s))
+    safe = torch.where(s > 0, s, torch.ones_like(s))
+    # where in its bin an object read as s_b may lie: its leaks are at most what the
+    # neighbours read (vacuous on the side of a neighbour that reads more than s_b)
     low = (1.0 - prev / safe).clamp(0.0, 1.0)
     high = (nxt / safe).clamp(0.0, 1.0)
     lo, hi = torch.minimum(low, high), torch.maximum(low, high)
@@ -128,8 +133,11 @@ def cover_lidar(readings: torch.Tensor, max_dist: float = 3.0, *, hidden: bool =
         crowded = found & (hi - lo > tol)
         near_peak = found | found.roll(1) | found.roll(-1)
         suspect = (s > 0) & ~found & (crowded.roll(1) | crowded.roll(-1) | ~near_peak)
-        arcs += [(float(j), float(j + 1), float(dist[j]))
-                 for j in torch.nonzero(suspect).flatten().tolist()]
+        # a hidden object that bin j shows lies where its leaks fit the neighbours'
+        # readings; where no place fits, bin j shows another object's leak
+        fits = suspect & (high + 1e-6 >= low)
+        arcs += [(j + float(low[j]), j + float(high[j]), float(dist[j]))
+                 for j in torch.nonzero(fits).flatten().tolist()]
     width = 2.0 * math.pi / n_bins
     points = []
     for start, end, d in arcs:
