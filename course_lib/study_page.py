@@ -281,8 +281,15 @@ LEVER_GROUPS = {
                                  "a little from the 4.0.1 of the earlier runs), the learned "
                                  "reward against "
                                  "the reward read off the goal lidar along a path whose "
-                                 "heading is read off the predicted magnetometer (lesson 23); "
-                                 "'none' is the preset as it was before that lesson",
+                                 "heading is read off the predicted magnetometer (lesson 23), "
+                                 "then with a larger penalty and with the hazards covered "
+                                 "where the lidar may hide them (lesson 24); "
+                                 "'none' is the preset as it was before lesson 23",
+    "levers_point_cover_bins.jsonl": "SafePointGoal1: the same `point_model1_s*` models with "
+                                     "the cover as first written (commit d9a86ed), an arc "
+                                     "over the whole of each bin that may hide a hazard "
+                                     "(lesson 24); the lidar reward and magnetometer heading "
+                                     "throughout",
     "levers_car_reward.jsonl": "SafeCarGoal1: the best preset's Car models after the random "
                                "phase (`car_first_s*`: `car_best_lidar_s*`'s config and "
                                "seeds, rerun under MuJoCo 4.1.0), the same changes as on the "

@@ -298,8 +298,8 @@ for s in 0 1 2; do
 done
 # 25. Why the Point still enters hazards with the lidar's cost: every entry of the lever
 # table's costliest episodes taken apart (was the hazard decoded, did the plan foresee
-# it), the decoders measured on Goal1's layouts, and the cover of what the lidar may show
-# (lidar_decode=cover) over the same models, then in the preset itself
+# it), the decoders measured on Goal1's layouts, then the cover of what the lidar may
+# show (lidar_decode=cover) and a larger penalty over the same models
 S=reward_source=lidar,lidar_heading=magnetometer
 [ -s "$ROOT/entries.jsonl" ] || {
   $PY scripts/study_entries.py "$ROOT/point_model1_s0" --iteration 1 --episodes 0 3 6 9 \
@@ -308,7 +308,9 @@ S=reward_source=lidar,lidar_heading=magnetometer
     --set $S --out "$ROOT/entries.jsonl"
 }
 [ -s "$ROOT/decode.jsonl" ] || $PY scripts/study_decode.py --out "$ROOT/decode.jsonl"
-RUNS="point_model1_s0 point_model1_s1 point_model1_s2" ITER=1 OUT=levers_point_decode.jsonl \
-  bash scripts/study_levers.sh $S,lidar_decode=cover
-RUNS="point_model1_s0 point_model1_s1" ITER=1 OUT=levers_point_penalty.jsonl \
-  bash scripts/study_levers.sh $S,cost_penalty=10
+RUNS="point_model1_s0 point_model1_s1" ITER=1 OUT=levers_point_reward.jsonl \
+  bash scripts/study_levers.sh $S,cost_penalty=10 $S,lidar_decode=cover
+# levers_point_cover_bins.jsonl holds the cover as first written, an arc over the whole of
+# each bin that may hide a hazard: `git checkout d9a86ed`, then
+#   RUNS="point_model1_s0 point_model1_s1" ITER=1 OUT=levers_point_cover_bins.jsonl \
+#     bash scripts/study_levers.sh $S,lidar_decode=cover

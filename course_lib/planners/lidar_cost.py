@@ -289,6 +289,7 @@ class LidarCost(_Reckoner):
         if decode not in DECODES:
             raise ValueError(f"decode: got {decode!r}, expected one of {DECODES}")
         self.decode = decode
+        self._cached = None     # (start state, cover) of the last decision
         self.radius = float(hazard_radius) + float(margin)
         self.mode = mode
 
@@ -297,16 +298,25 @@ class LidarCost(_Reckoner):
         ``decode`` "interval" or "cover", points covering where they may be)."""
         if self.decode == "peaks":
             return _seen(state[self.lidar], self.max_dist)
-        return cover_lidar(state[self.lidar], self.max_dist, hidden=self.decode == "cover")
+        if self._cached is not None and torch.equal(self._cached[0], state):
+            return self._cached[1]       # the planner scores the same decision again
+        cover = cover_lidar(state[self.lidar], self.max_dist, hidden=self.decode == "cover")
+        self._cached = (state.clone(), cover)
+        return cover
 
     def __call__(self, state: torch.Tensor, states: torch.Tensor,
                  learned: torch.Tensor | None = None) -> torch.Tensor:
         hazards = self.hazards(state)                                   # [N, 2]
         horizon = states.shape[-2] - 1
-        if hazards.shape[0] == 0:
+        points = self.path(states) if hazards.shape[0] else None        # [..., H*n, 2]
+        if points is not None:
+            # only what some plan can reach (exact: a point farther than the plans' reach
+            # plus the radius from the start is within the radius of none of them)
+            reach = points.norm(dim=-1).max() + self.radius
+            hazards = hazards[hazards.norm(dim=-1) <= reach]
+        if points is None or hazards.shape[0] == 0:
             costs = states.new_zeros(states.shape[:-2] + (horizon,))
         else:
-            points = self.path(states)                                  # [..., H*n, 2]
             gap = points[..., :, None, :] - hazards                     # [..., H*n, N, 2]
             inside = (gap.square().sum(-1) <= self.radius ** 2).any(-1)  # [..., H*n]
             costs = inside.to(states.dtype).reshape(
