@@ -309,7 +309,10 @@ S=reward_source=lidar,lidar_heading=magnetometer
 }
 [ -s "$ROOT/decode.jsonl" ] || $PY scripts/study_decode.py --out "$ROOT/decode.jsonl"
 RUNS="point_model1_s0 point_model1_s1" ITER=1 OUT=levers_point_reward.jsonl \
-  bash scripts/study_levers.sh $S,cost_penalty=10 $S,lidar_decode=cover
+  bash scripts/study_levers.sh $S,cost_penalty=10 $S,lidar_decode=cover \
+  $S,lidar_decode=interval
+RUNS="point_model1_s2" ITER=1 OUT=levers_point_reward.jsonl \
+  bash scripts/study_levers.sh $S,lidar_decode=cover
 # levers_point_cover_bins.jsonl holds the cover as first written, an arc over the whole of
 # each bin that may hide a hazard: `git checkout d9a86ed`, then
 #   RUNS="point_model1_s0 point_model1_s1" ITER=1 OUT=levers_point_cover_bins.jsonl \
