@@ -38,10 +38,13 @@ def test_an_isolated_object_is_decoded_exactly(seed):
         d, phi = rng.uniform(0.1, 2.9), rng.uniform(0, 2 * math.pi)
         p = np.array([d * math.cos(phi), d * math.sin(phi)])
         xy, found = decode_lidar(readings(p))
-        got = xy[found].numpy()
-        # an object exactly on a bin edge shows in two bins, both decoded to it
-        assert 1 <= len(got) <= 2
-        np.testing.assert_allclose(got, np.repeat(p[None], len(got), 0), atol=1e-6)
+        # an object exactly on a bin edge shows in two bins, both decoded to it; the
+        # cover of an isolated object is the object (its interval is a point)
+        for got, atol in ((xy[found].numpy(), 1e-6),
+                          (cover_lidar(readings(p), hidden=False).numpy(), 1e-5),
+                          (cover_lidar(readings(p)).numpy(), 1e-5)):
+            assert 1 <= len(got) <= 2
+            np.testing.assert_allclose(got, np.repeat(p[None], len(got), 0), atol=atol)
 
 
 def test_two_objects_apart_are_both_found_and_a_hidden_one_is_not():
@@ -62,18 +65,6 @@ def test_nothing_in_range_decodes_to_nothing():
 
 def _nearest(points: torch.Tensor, p) -> float:
     return float(np.hypot(*(points.numpy() - np.asarray(p)).T).min())
-
-
-@pytest.mark.parametrize("seed", range(3))
-def test_the_cover_of_an_isolated_object_is_the_object(seed):
-    rng = np.random.default_rng(seed)
-    for _ in range(20):
-        d, phi = rng.uniform(0.1, 2.9), rng.uniform(0, 2 * math.pi)
-        p = np.array([d * math.cos(phi), d * math.sin(phi)])
-        for hidden in (False, True):
-            got = cover_lidar(readings(p), hidden=hidden).numpy()
-            assert 1 <= len(got) <= 2
-            np.testing.assert_allclose(got, np.repeat(p[None], len(got), 0), atol=1e-5)
 
 
 def test_the_cover_finds_a_hazard_hidden_beside_a_nearer_one():
