@@ -225,6 +225,13 @@ def _seen(readings: torch.Tensor, max_dist: float) -> torch.Tensor:
     return xy[found]
 
 
+def _decoded(readings: torch.Tensor, max_dist: float, decode: str) -> torch.Tensor:
+    """The hazards for ``decode`` (`DECODES`): one point per peak, or the cover's points."""
+    if decode == "peaks":
+        return _seen(readings, max_dist)
+    return cover_lidar(readings, max_dist, hidden=decode == "cover")
+
+
 class _Reckoner:
     """What `LidarCost` and `LidarReward` share: the layout's parts and the dead
     reckoning of predicted states."""
@@ -300,7 +307,7 @@ class LidarCost(_Reckoner):
             return _seen(state[self.lidar], self.max_dist)
         if self._cached is not None and torch.equal(self._cached[0], state):
             return self._cached[1]       # the planner scores the same decision again
-        cover = cover_lidar(state[self.lidar], self.max_dist, hidden=self.decode == "cover")
+        cover = _decoded(state[self.lidar], self.max_dist, self.decode)
         self._cached = (state.clone(), cover)
         return cover
 
@@ -433,9 +440,7 @@ class LidarReward(_Reckoner):
         while the planner scores the same decision again)."""
         if self._cached is not None and torch.equal(self._cached[0], state):
             return self._cached[1]
-        readings = state[self._hazards]
-        hazards = (_seen(readings, self.max_dist) if self.decode == "peaks" else
-                   cover_lidar(readings, self.max_dist, hidden=self.decode == "cover"))
+        hazards = _decoded(state[self._hazards], self.max_dist, self.decode)
         grid = route_field(goal.double().numpy(), hazards.double().numpy(),
                            self.hazard_radius, extent=self.extent, cell=self.cell,
                            penalty=self.route_penalty)
