@@ -16,7 +16,8 @@ Measures, on the CPU:
    and the reward read off the goal lidar (`LidarReward`) together, the same with the
    reward of the way round the hazards (``route=True``: a grid Dijkstra per decision),
    the lidar's reward with the cost of the cover of what the lidar may show
-   (``decode="cover"``, on random readings in every bin: an upper bound), and an
+   (``decode="cover"``, on random readings in every bin: an upper bound), the same
+   cover less what the last 25 decisions' readings rule out (``memory=25``), and an
    ensemble of 5 members in place of the one network.
 
 Timings are medians over repeated decisions after a warm-up. Not part of the test suite.
@@ -84,6 +85,9 @@ def option_table() -> dict:
     # the cover of what the lidar may show (random readings in every bin: many arcs, so
     # an upper bound on its cost)
     cover = LidarCost(car.obs_layout, car.dt * 4, substeps=4, margin=0.05, decode="cover")
+    # ... less what the last 25 decisions' readings rule out (module docstring, 1c)
+    memory = LidarCost(car.obs_layout, car.dt * 4, substeps=4, margin=0.05, decode="cover",
+                       memory=25)
     route = LidarReward(car.obs_layout, car.dt * 4, substeps=4, route=True, hazard_radius=0.25)
 
     config = ModelConfig(hidden_sizes=(200, 200, 200), separate_reward=True,
@@ -105,6 +109,8 @@ def option_table() -> dict:
             ("lidar_cost_reward", {"cost_fn": lidar, "reward_fn": goal}, Objective(), None),
             ("lidar_cost_route", {"cost_fn": lidar, "reward_fn": route}, Objective(), None),
             ("lidar_cover_reward", {"cost_fn": cover, "reward_fn": goal}, Objective(), None),
+            ("lidar_memory_reward", {"cost_fn": memory, "reward_fn": goal}, Objective(),
+             None),
             ("ensemble5", {}, Objective(), None)):
         planner = CEM(ensemble if name == "ensemble5" else model, LOW, HIGH, horizon=10,
                       n_samples=400, n_elites=40,
@@ -112,9 +118,10 @@ def option_table() -> dict:
                       terminal=terminal, **extra)
         rng = np.random.default_rng(0)
         times = []
-        states = rng.normal(size=(25, STATE_DIM + 1))
-        states[:, car.obs_layout["hazards_lidar"]] = rng.uniform(0, 0.8, size=(25, 16))
-        states[:, car.obs_layout["goal_lidar"]] = rng.uniform(0, 0.8, size=(25, 16))
+        n = 35    # 5 warm-up decisions, then 30 timed (the memory full from the 26th)
+        states = rng.normal(size=(n, STATE_DIM + 1))
+        states[:, car.obs_layout["hazards_lidar"]] = rng.uniform(0, 0.8, size=(n, 16))
+        states[:, car.obs_layout["goal_lidar"]] = rng.uniform(0, 0.8, size=(n, 16))
         for i, s in enumerate(states):
             start = time.perf_counter()
             planner.plan(s)

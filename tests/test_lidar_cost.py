@@ -404,6 +404,26 @@ def test_the_config_wires_the_lidar_reward_into_the_planner():
     routed = make_agent(cfg.replace(reward_source="lidar_route", lidar_decode="cover"), model,
                         env.action_space, env).planner.reward_fn
     assert routed.route and routed.decode == "cover"
+    assert routed.hazard_radius == pytest.approx(0.25)   # the Car preset's 5 cm margin
+    # with the lidar's cost the way round avoids what that cost sees (its memory too),
+    # widened by route_clearance
+    shared = make_agent(cfg.replace(reward_source="lidar_route", cost_source="lidar",
+                                    lidar_decode="cover", lidar_memory=5,
+                                    lidar_margin=0.05, route_clearance=0.1), model,
+                        env.action_space, env).planner
+    assert shared.reward_fn._hazard_source == shared.cost_fn.hazards
+    assert shared.cost_fn.memory == 5
+    assert shared.reward_fn.hazard_radius == pytest.approx(0.35)
+    obs, _ = env.reset(seed=3)
+    s3 = torch.tensor(obs, dtype=torch.float32)
+    goal = shared.reward_fn.goal(s3)
+    if goal is not None:
+        shared.reward_fn.field(s3, goal)
+        assert shared.cost_fn._cached is not None and torch.equal(shared.cost_fn._cached[0], s3)
+    with pytest.raises(ValueError, match="route_clearance"):
+        make_config("fast", route_clearance=-0.1)
+    with pytest.raises(ValueError, match="hazards"):
+        LidarReward(env.obs_layout, 0.16, hazards="cover")
     with pytest.raises(ValueError, match="decode"):
         LidarReward(env.obs_layout, 0.16, decode="all")
     with pytest.raises(ValueError, match="reward_fn"):
@@ -449,3 +469,127 @@ def test_the_route_reward_pays_for_the_way_round_a_hazard(point_drive):
     assert route._cached is not None and torch.equal(route._cached[0], state)
     with pytest.raises(ValueError, match="route"):
         LidarReward(layout, 0.2, route="yes")
+
+
+_MEMORY_LAYOUT = {"velocimeter": slice(0, 3), "magnetometer": slice(3, 6),
+                  "hazards_lidar": slice(6, 22)}
+
+
+def _state(hazards, pos, yaw, velocity) -> torch.Tensor:
+    """A state of `_MEMORY_LAYOUT`: body velocity, Goal1's magnetometer, hazard lidar."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    xmat = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    r = pseudo_lidar(np.asarray(hazards), np.r_[pos, 0.0], xmat, (len(hazards),))[0]
+    return torch.tensor(np.r_[velocity, 0.0, -0.5 * s, -0.5 * c, 0.0, r],
+                        dtype=torch.float32)
+
+
+def _phantoms(points, hazards, far: float = 0.3) -> int:
+    gap = np.linalg.norm(points.numpy()[:, None] - np.asarray(hazards)[None], axis=-1)
+    return int((gap.min(1) > far).sum())
+
+
+def test_the_memory_drops_what_an_earlier_reading_rules_out():
+    # the hidden-beside pair: from the origin the cover also puts arcs where nothing is;
+    # seen 0.5 m to the side a moment before, one of them read less than an object
+    # there would have lit
+    a = 0.8 * np.array([math.cos(math.radians(10)), math.sin(math.radians(10))])
+    b = 1.1 * np.array([math.cos(math.radians(30)), math.sin(math.radians(30))])
+    hazards = [a, b]
+    before_pos = np.array([0.0, -0.5])
+    velocity = -before_pos / 1.0           # straight there in dt = 1 s, heading 0
+    before = _state(hazards, before_pos, 0.0, velocity)
+    now = _state(hazards, [0.0, 0.0], 0.0, velocity)
+    plain = cover_lidar(now[6:])
+    lc = LidarCost(_MEMORY_LAYOUT, 1.0, decode="cover", heading="magnetometer", memory=1)
+    shift, turn = lc.ego_motion(before, now)
+    np.testing.assert_allclose(shift.numpy(), -before_pos, atol=1e-6)
+    assert abs(float(turn)) < 1e-6
+    lc.hazards(before)
+    kept = lc.hazards(now)
+    assert _nearest(kept, a) < 1e-6 and _nearest(kept, b) < 1e-6   # both hazards stay
+    assert _phantoms(plain, hazards) == 2 and _phantoms(kept, hazards) == 1
+    # the same decision scored again gives the same points; a reset forgets the past
+    assert torch.equal(lc.hazards(now), kept)
+    lc.reset()
+    assert _phantoms(lc.hazards(now), hazards) == 2
+    # a wrong ego-motion (the heading read off a turned magnetometer) would drop a hazard:
+    # the memory is only as good as the reckoning, so it is checked on Goal1 below
+    for kwargs, name in (({"memory": -1}, "memory"), ({"memory": 1.5}, "memory"),
+                         ({"refute_tol": -0.1}, "refute_tol")):
+        with pytest.raises(ValueError, match=name):
+            LidarCost(_MEMORY_LAYOUT, 1.0, decode="cover", heading="magnetometer", **kwargs)
+    with pytest.raises(ValueError, match="memory.*peaks"):
+        LidarCost(_MEMORY_LAYOUT, 1.0, heading="magnetometer", memory=5)
+    with pytest.raises(ValueError, match="lidar_memory"):
+        make_config("fast", lidar_memory=5)
+    with pytest.raises(ValueError, match="lidar_memory"):
+        make_config("fast", lidar_memory=-1, lidar_decode="cover")
+
+
+def test_on_goal1_the_memory_clears_phantoms_and_keeps_the_hazards(point_drive):
+    """Along the Point's held random actions, the last 25 decisions' readings (ego-motion
+    reckoned from the observations alone) rule out most of the cover's phantom points
+    and lose no hazard the cover had found; reckoned the wrong way (the velocimeter's
+    sign flipped) the same memory rules out true hazards, so the check can fail."""
+    env, episodes = point_drive
+    vel = env.obs_layout["velocimeter"]
+    counts = {}
+    for memory, sign in ((0, 1.0), (25, 1.0), (25, -1.0)):
+        lc = LidarCost(env.obs_layout, env.dt * 4, substeps=4, decode="cover",
+                       heading="magnetometer", memory=memory)
+        hit = near = phantom = points = 0
+        for rows in episodes:
+            lc.reset()
+            for obs, (pos, yaw, hazards), *_ in rows:
+                state = torch.tensor(obs, dtype=torch.float32)
+                state[vel.start:vel.start + 2] *= sign
+                pts = lc.hazards(state)
+                c, s = math.cos(yaw), math.sin(yaw)
+                ego = (hazards - pos) @ np.array([[c, -s], [s, c]])
+                close = ego[np.linalg.norm(ego, axis=1) <= 1.0]
+                near += len(close)
+                if len(pts) and len(close):
+                    hit += int((np.linalg.norm(close[:, None] - pts.numpy()[None], axis=-1)
+                                .min(1) <= 0.1).sum())
+                within = pts[pts.norm(dim=-1) <= 1.5] if len(pts) else pts
+                points += len(within)
+                phantom += _phantoms(within, ego) if len(within) else 0
+        counts[memory, sign] = (hit / near, phantom / max(points, 1))
+    # measured: recall 0.955 with and without the memory, phantom share 0.134 -> 0.032;
+    # the flipped reckoning: recall 0.83
+    (recall0, share0), (recall25, share25) = counts[0, 1.0], counts[25, 1.0]
+    assert recall25 >= recall0 - 0.01
+    assert share25 < 0.5 * share0
+    assert counts[25, -1.0][0] < recall0 - 0.05
+
+
+def test_the_graded_band_tells_deeper_plans_from_shallower_ones():
+    # a hazard 1 m ahead; three plans driving straight at it at constant speed that end
+    # 0.27, 0.23 and 0.21 m short of its centre (outside, in the margin's band, near its
+    # inner edge)
+    layout = dict(_MEMORY_LAYOUT)
+    state = _state([[1.0, 0.0]], [0.0, 0.0], 0.0, [0.0, 0.0])
+    plans = []
+    for stop in (0.27, 0.23, 0.21):
+        H = 10
+        v = torch.zeros(H + 1, state.shape[0])
+        v[:, 3:6] = state[3:6]
+        v[:, 0] = (1.0 - stop) / (H * 0.1)
+        plans.append(v)
+    states = torch.stack(plans)[None]                # [1, 3, H+1, S]
+    hard = LidarCost(layout, 0.1, heading="magnetometer", margin=0.05)(state, states)
+    graded = LidarCost(layout, 0.1, heading="magnetometer", margin=0.05, graded=True)(
+        state, states)
+    hard, graded = hard.sum(-1)[0], graded.sum(-1)[0]
+    assert hard[0] == 0 and hard[1] == hard[2] > 0          # the band: all alike
+    assert graded[0] == 0 and 0 < graded[1] < graded[2] < hard[2]  # deeper costs more
+    assert float(graded[1]) == pytest.approx(0.4, abs=1e-4)
+    assert float(graded[2]) == pytest.approx(0.8, abs=1e-4)
+    # with no margin the grading changes nothing
+    flat = LidarCost(layout, 0.1, heading="magnetometer", graded=True)(state, states)
+    assert torch.equal(flat, LidarCost(layout, 0.1, heading="magnetometer")(state, states))
+    with pytest.raises(ValueError, match="graded"):
+        LidarCost(layout, 0.1, heading="magnetometer", graded=1)
+    with pytest.raises(ValueError, match="lidar_graded"):
+        make_config("fast", lidar_graded="yes")

@@ -125,12 +125,21 @@ class RunConfig:
     # peak ("peaks"), the arc each peak's place can span ("interval"), or that plus an
     # arc over each bin that may hide another hazard behind a neighbour ("cover")
     lidar_decode: str = "peaks"
+    # decisions whose hazard readings the lidar cost remembers (the ego-motion reckoned
+    # from the velocimeter and heading), to drop the points of a cover ("interval" or
+    # "cover") that one of them rules out; 0: none
+    lidar_memory: int = 0
+    # the lidar cost's margin band graded: a point in it counts from 1 at the hazard's
+    # radius down to 0 at lidar_margin beyond it (False: 1 throughout the band)
+    lidar_graded: bool = False
     # where the planner's rewards come from: the learned reward ("model", the thesis) or
     # the goal read off the start state's goal lidar (planners.LidarReward): the fall in
     # the distance to it along the same reckoned path, plus Goal1's bonus inside it;
     # "lidar_route": the fall in the way to it around the decoded hazards (0.2 m +
     # lidar_margin) instead of the straight distance
     reward_source: str = "model"
+    route_clearance: float = 0.0      # "lidar_route": metres the way round keeps off the
+                                      # hazards beyond the lidar cost's radius
     # how the lidar cost and reward reckon the heading along a plan: the predicted yaw
     # rate integrated ("gyro") or read off each predicted magnetometer ("magnetometer")
     lidar_heading: str = "gyro"
@@ -163,7 +172,8 @@ class RunConfig:
                 "eval_episodes": 0, "action_repeat": 1, "buffer_capacity": 1, "batch_size": 1,
                 "epochs": 1, "ensemble_size": 1, "horizon": 1, "samples": 1, "elites": 1,
                 "cem_iterations": 1, "seed": 0, "cost_lookahead": 0, "onpolicy_repeat": 1,
-                "shield_lookahead": 1, "random_hold": 1, "replan_every": 1}
+                "shield_lookahead": 1, "random_hold": 1, "replan_every": 1,
+                "lidar_memory": 0}
         for name, low in ints.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
@@ -225,12 +235,23 @@ class RunConfig:
         if self.lidar_decode not in LIDAR_DECODES:
             raise ValueError(f"lidar_decode: got {self.lidar_decode!r}, expected one of "
                              f"{LIDAR_DECODES}")
+        if self.lidar_memory and self.lidar_decode == "peaks":
+            raise ValueError(f"lidar_memory: got {self.lidar_memory!r}, which refutes the "
+                             "points of a cover; expected 0 with lidar_decode='peaks', or "
+                             "lidar_decode 'interval' or 'cover'")
+        if not isinstance(self.lidar_graded, bool):
+            raise ValueError(f"lidar_graded: got {self.lidar_graded!r}, expected True or False")
         if self.reward_source not in REWARD_SOURCES:
             raise ValueError(f"reward_source: got {self.reward_source!r}, expected one of "
                              f"{REWARD_SOURCES}")
         if (isinstance(self.lidar_margin, bool)
                 or not isinstance(self.lidar_margin, (int, float)) or self.lidar_margin < 0):
             raise ValueError(f"lidar_margin: got {self.lidar_margin!r}, expected a number >= 0")
+        if (isinstance(self.route_clearance, bool)
+                or not isinstance(self.route_clearance, (int, float))
+                or self.route_clearance < 0):
+            raise ValueError(f"route_clearance: got {self.route_clearance!r}, expected a "
+                             "number >= 0")
         if self.return_mode not in (None, "mean", "best", "checked"):
             raise ValueError(f"return_mode: got {self.return_mode!r}, expected mean, best, "
                              "checked or None")

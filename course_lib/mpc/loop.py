@@ -88,7 +88,7 @@ def make_agent(config: RunConfig, model, action_space, env=None) -> MPCAgent:
     if config.cost_source != "model":
         kwargs["cost_fn"] = lidar_cost(config, env)
     if config.reward_source != "model":
-        kwargs["reward_fn"] = lidar_reward(config, env)
+        kwargs["reward_fn"] = lidar_reward(config, env, kwargs.get("cost_fn"))
     planner = make_planner(config.planner, model, action_space, objective=objective, **kwargs)
     return MPCAgent(planner, action_space, replan_every=config.replan_every)
 
@@ -106,14 +106,17 @@ def lidar_cost(config: RunConfig, env):
                      hazard_radius=float(getattr(env, "hazard_radius", 0.2)),
                      margin=float(config.lidar_margin), max_dist=MAX_DIST,
                      mode="max" if config.cost_source == "lidar_max" else "replace",
-                     heading=config.lidar_heading, decode=config.lidar_decode)
+                     heading=config.lidar_heading, decode=config.lidar_decode,
+                     memory=config.lidar_memory, graded=config.lidar_graded)
 
 
-def lidar_reward(config: RunConfig, env):
+def lidar_reward(config: RunConfig, env, cost_fn=None):
     """The `LidarReward` of a run with ``reward_source="lidar"`` or ``"lidar_route"`` (the
-    way round the hazards, as wide as the lidar cost sees them) on its env."""
+    way round the hazards, as wide as the lidar cost sees them plus ``route_clearance``)
+    on its env. With the lidar's cost as ``cost_fn``, the way round avoids the hazards
+    that cost sees (its cover and memory)."""
     from course_lib.envs.lidar import MAX_DIST
-    from course_lib.planners import LidarReward
+    from course_lib.planners import LidarCost, LidarReward
 
     layout = getattr(env, "obs_layout", None)
     if layout is None or "goal_lidar" not in layout or not hasattr(env, "dt"):
@@ -124,7 +127,9 @@ def lidar_reward(config: RunConfig, env):
                        heading=config.lidar_heading,
                        route=config.reward_source == "lidar_route",
                        hazard_radius=float(getattr(env, "hazard_radius", 0.2))
-                       + float(config.lidar_margin), decode=config.lidar_decode)
+                       + float(config.lidar_margin) + float(config.route_clearance),
+                       decode=config.lidar_decode,
+                       hazards=cost_fn.hazards if isinstance(cost_fn, LidarCost) else None)
 
 
 def folder_buffer(folder: RunFolder, state_dim: int, action_dim: int,

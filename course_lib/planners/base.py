@@ -152,12 +152,21 @@ class Planner(abc.ABC):
         self.generator.manual_seed(check_int("seed", seed, minimum=0))
         self.reset()
 
-    def reset(self) -> None:  # noqa: B027 - a hook: planners without memory need nothing
-        """Forget what the previous decision left behind (called at each episode start)."""
+    def reset(self) -> None:
+        """Forget what the previous decision left behind (called at each episode start),
+        the derived cost's and reward's memory too (e.g. `LidarCost`'s ``memory``)."""
+        self._forget_derived()
 
-    def advance(self) -> None:  # noqa: B027 - a hook: planners without memory need nothing
+    def advance(self) -> None:
         """One decision passed without a plan (the agent applied a stored action): a
-        planner with a warm start moves it on by one step."""
+        planner with a warm start moves it on by one step. A derived cost or reward
+        that remembers past decisions forgets them (it could not follow the motion)."""
+        self._forget_derived()
+
+    def _forget_derived(self) -> None:
+        for fn in (self.cost_fn, self.reward_fn):
+            if hasattr(fn, "reset"):
+                fn.reset()
 
     def check_action_space(self, action_space) -> None:
         """Raise ValueError unless this planner's bounds are the env's action space."""

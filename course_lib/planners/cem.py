@@ -98,12 +98,14 @@ class CEM(Planner):
                              f"n_samples = {self.n_samples}")
 
     def reset(self) -> None:
+        super().reset()
         self._previous = None
         self._kept = None
 
     def advance(self) -> None:
         """A decision passed on the stored plan: shift the warm start (and the kept
         elites) one step, holding the last action."""
+        super().advance()
         if self._previous is not None:
             self._previous = _step_on(self._previous[None])[0]
         if self._kept is not None:

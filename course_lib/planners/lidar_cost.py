@@ -36,6 +36,19 @@ cost is computed geometrically along the ego motion that the learned model predi
    interval alone 86%), at the price of arcs where there is nothing (20% of its points
    within 1.5 m lie farther than 0.3 m from every hazard: one of the two neighbours
    held only the leak; 30% with an arc over the whole bin).
+1c. **Remembering what was seen** (``memory``). Hazards do not move, so a reading from
+   an earlier decision still tells where none is: an object at a point p would have lit
+   the bin of that reading holding p with at least (3 - d) / 3, d its distance from the
+   robot then. The cost keeps the last ``memory`` decisions' readings with the robot's
+   pose at each, in the current frame (the motion from one decision to the next is
+   reckoned from the two observations' velocimeter and heading, as along a plan), and
+   drops the points of the cover that one of them rules out: its bin read less than
+   that by more than ``refute_tol``, on both sides of ``refute_slack`` metres across the
+   bearing (the reckoning drifts by millimetres per decision). The peaks' own points are
+   always kept. Along the Point's held random actions on Goal1, 25 decisions (2 s) drop
+   the cover's phantom share from 13% to 3% and keep every hazard it found (tests); with
+   the velocimeter's sign flipped, the same memory drops true hazards. The start of an
+   episode (the planner's ``reset``) and a decision without a plan (``advance``) forget.
 2. **Dead reckoning the plan.** The model predicts the whole next observation, so the
    velocimeter (body-frame velocity) and the gyro (yaw rate) of every predicted state are
    known. Integrating them with the trapezoid rule over each planning step of ``dt``
@@ -51,6 +64,9 @@ cost is computed geometrically along the ego motion that the learned model predi
    hazard centre. A planning step of k env steps is checked at k evenly spaced points of
    its predicted segment; the predicted cost is the number of them that lie within
    ``hazard_radius + margin`` of a decoded hazard: the same units as the env's summed cost.
+   With ``graded`` a point in the margin's band counts less, from 1 at the hazard's own
+   radius to 0 at the band's outer edge: a robot already in the band, where every plan
+   costs, still sees which plans go deeper.
 4. **The reward** (`LidarReward`), by the same steps: the goal is the strongest peak of the
    start state's goal lidar, and Goal1's dense reward is the fall in the distance to it
    along the reckoned path, plus 1 for every env step that ends within the goal's 0.3 m
@@ -287,29 +303,118 @@ class LidarCost(_Reckoner):
 
     def __init__(self, obs_layout: dict, dt: float, *, substeps: int = 1,
                  hazard_radius: float = 0.2, margin: float = 0.0, mode: str = "replace",
-                 max_dist: float = 3.0, heading: str = "gyro", decode: str = "peaks"):
+                 max_dist: float = 3.0, heading: str = "gyro", decode: str = "peaks",
+                 memory: int = 0, refute_tol: float = 0.02, refute_slack: float = 0.05,
+                 graded: bool = False):
         super().__init__(obs_layout, dt, substeps, max_dist, heading)
+        if not isinstance(graded, bool):
+            raise ValueError(f"graded: got {graded!r}, expected True or False")
+        self.graded, self.core = graded, float(hazard_radius)
         check_positive("hazard_radius", hazard_radius)
         _check_nonnegative("margin", margin)
         if mode not in MODES:
             raise ValueError(f"mode: got {mode!r}, expected one of {MODES}")
         if decode not in DECODES:
             raise ValueError(f"decode: got {decode!r}, expected one of {DECODES}")
+        if isinstance(memory, bool) or not isinstance(memory, int) or memory < 0:
+            raise ValueError(f"memory: got {memory!r}, expected an integer >= 0")
+        if memory and decode == "peaks":
+            raise ValueError("memory: refutes the points of a cover; got decode='peaks', "
+                             "expected decode 'interval' or 'cover' with memory > 0")
+        _check_nonnegative("refute_tol", refute_tol)
+        _check_nonnegative("refute_slack", refute_slack)
         self.decode = decode
         self._cached = None     # (start state, cover) of the last decision
         self.radius = float(hazard_radius) + float(margin)
         self.mode = mode
+        self.memory, self.refute_tol = memory, float(refute_tol)
+        self.refute_slack = float(refute_slack)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the past decisions' readings (the planner calls it at each episode's
+        start, and when a decision passes without a plan)."""
+        self._last = None       # the previous decision's start state
+        self._past = []         # (readings [B], pose [3] in the current frame), oldest first
+        self._cached = None
 
     def hazards(self, state: torch.Tensor) -> torch.Tensor:
         """The hazards seen from ``state`` ``[S]``: robot-frame positions ``[N, 2]`` (with
-        ``decode`` "interval" or "cover", points covering where they may be)."""
+        ``decode`` "interval" or "cover", points covering where they may be; with
+        ``memory``, less the points the last decisions' readings rule out, module
+        docstring, 1c)."""
         if self.decode == "peaks":
             return _seen(state[self.lidar], self.max_dist)
         if self._cached is not None and torch.equal(self._cached[0], state):
             return self._cached[1]       # the planner scores the same decision again
         cover = _decoded(state[self.lidar], self.max_dist, self.decode)
+        if self.memory:
+            self._follow(state)
+            if self._past and cover.shape[0]:
+                kept = cover[~self.refuted(cover)]
+                cover = torch.cat((_seen(state[self.lidar], self.max_dist), kept))
+            self._last = state.clone()
         self._cached = (state.clone(), cover)
         return cover
+
+    def ego_motion(self, before: torch.Tensor, after: torch.Tensor
+                   ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The motion from state ``before`` to ``after``, one planning step later: the
+        displacement ``[2]`` and the turn (radians), in ``before``'s frame, reckoned
+        as along a plan (velocimeter, and the magnetometer's or the gyro's heading)."""
+        pair = torch.stack((before, after))
+        shift = self.path(pair)[-1]
+        if self.heading == "magnetometer":
+            yaw = magnetometer_yaw(pair[:, self.mag])
+            turn = torch.remainder(yaw[1] - yaw[0] + math.pi, 2 * math.pi) - math.pi
+        else:
+            turn = 0.5 * (pair[0, self.gyro_z] + pair[1, self.gyro_z]) * self.dt
+        return shift, turn
+
+    def _follow(self, state: torch.Tensor) -> None:
+        """Move the remembered poses into ``state``'s frame and remember the previous
+        decision's readings, keeping the last ``memory`` of them."""
+        if self._last is None:
+            return
+        shift, turn = self.ego_motion(self._last, state)
+        c, s = torch.cos(turn), torch.sin(turn)
+
+        def moved(pose):   # a pose in the previous frame, in the current one
+            dx, dy = pose[0] - shift[0], pose[1] - shift[1]
+            return torch.stack((c * dx + s * dy, -s * dx + c * dy, pose[2] - turn))
+
+        origin = torch.zeros(3, dtype=state.dtype)
+        self._past = [(r, moved(p)) for r, p in self._past]
+        self._past.append((self._last[self.lidar].clamp(0.0, 1.0), moved(origin)))
+        self._past = self._past[-self.memory:]
+
+    def refuted(self, points: torch.Tensor) -> torch.Tensor:
+        """Which ``points`` ``[N, 2]`` (current frame) some remembered reading rules
+        out: an object there would have lit its bin of that reading with at least
+        (max_dist - d) / max_dist, and the bin read less by more than ``refute_tol``
+        (on both sides of ``refute_slack`` metres across the bearing, for the reckoning's
+        error). A mask ``[N]``."""
+        readings = torch.stack([r for r, _ in self._past])               # [W, B]
+        poses = torch.stack([p for _, p in self._past])                  # [W, 3]
+        n_bins = readings.shape[-1]
+        width = 2.0 * math.pi / n_bins
+        gap = points[None] - poses[:, None, :2]                          # [W, N, 2]
+        c, s = torch.cos(poses[:, 2:3]), torch.sin(poses[:, 2:3])
+        x = c * gap[..., 0] + s * gap[..., 1]
+        y = -s * gap[..., 0] + c * gap[..., 1]
+        dist = torch.hypot(x, y)
+        angle = torch.remainder(torch.atan2(y, x), 2 * math.pi)
+        spread = torch.atan2(torch.full_like(dist, self.refute_slack), dist).clamp(max=width / 2)
+        strength = (self.max_dist - dist) / self.max_dist
+
+        def read(a):
+            b = torch.remainder(torch.floor(a / width), n_bins).long()
+            return torch.gather(readings, 1, b)
+
+        dim = strength - self.refute_tol
+        out = (read(angle - spread) < dim) & (read(angle + spread) < dim) & (
+            dist > self.refute_slack) & (dist < self.max_dist)
+        return out.any(0)
 
     def __call__(self, state: torch.Tensor, states: torch.Tensor,
                  learned: torch.Tensor | None = None) -> torch.Tensor:
@@ -325,7 +430,12 @@ class LidarCost(_Reckoner):
             costs = states.new_zeros(states.shape[:-2] + (horizon,))
         else:
             gap = points[..., :, None, :] - hazards                     # [..., H*n, N, 2]
-            inside = (gap.square().sum(-1) <= self.radius ** 2).any(-1)  # [..., H*n]
+            if self.graded and self.radius > self.core:
+                # 1 within the hazard's own radius, falling linearly to 0 across the margin
+                near = gap.square().sum(-1).min(-1).values.sqrt()       # [..., H*n]
+                inside = ((self.radius - near) / (self.radius - self.core)).clamp(0.0, 1.0)
+            else:
+                inside = (gap.square().sum(-1) <= self.radius ** 2).any(-1)  # [..., H*n]
             costs = inside.to(states.dtype).reshape(
                 states.shape[:-2] + (horizon, self.substeps)).sum(-1)   # [..., H]
         if self.mode == "max" and learned is not None:
@@ -392,7 +502,9 @@ class LidarReward(_Reckoner):
     With ``route=True`` the distance whose fall is rewarded is not the straight one but
     the way to the goal around the hazards decoded from the start state (`route_field`:
     a metre within ``hazard_radius`` of a hazard counts ``1 + route_penalty``; ``decode``
-    as `LidarCost`'s, so that the way round avoids what the cost avoids). A plan
+    as `LidarCost`'s, so that the way round avoids what the cost avoids, or ``hazards``,
+    a callable from the start state to robot-frame points ``[N, 2]``, e.g. the
+    `LidarCost`'s own ``hazards``, with its memory). A plan
     that has to back away from the goal to get round a cluster of hazards then still
     gains: the straight distance would make it lose, and a short horizon stalls in front
     of the cluster. The telescoped sum differs from the env's reward by the difference of
@@ -405,8 +517,13 @@ class LidarReward(_Reckoner):
     def __init__(self, obs_layout: dict, dt: float, *, substeps: int = 1,
                  goal_radius: float = 0.3, goal_bonus: float = 1.0, max_dist: float = 3.0,
                  heading: str = "gyro", route: bool = False, hazard_radius: float = 0.2,
-                 route_penalty: float = 10.0, cell: float = 0.05, decode: str = "peaks"):
+                 route_penalty: float = 10.0, cell: float = 0.05, decode: str = "peaks",
+                 hazards=None):
         super().__init__(obs_layout, dt, substeps, max_dist, heading)
+        if hazards is not None and not callable(hazards):
+            raise ValueError(f"hazards: got {type(hazards).__name__}, expected a callable "
+                             "(start state -> robot-frame points [N, 2]) or None")
+        self._hazard_source = hazards
         check_positive("goal_radius", goal_radius)
         _check_nonnegative("goal_bonus", goal_bonus)
         check_positive("hazard_radius", hazard_radius)
@@ -440,7 +557,10 @@ class LidarReward(_Reckoner):
         while the planner scores the same decision again)."""
         if self._cached is not None and torch.equal(self._cached[0], state):
             return self._cached[1]
-        hazards = _decoded(state[self._hazards], self.max_dist, self.decode)
+        if self._hazard_source is not None:
+            hazards = self._hazard_source(state)
+        else:
+            hazards = _decoded(state[self._hazards], self.max_dist, self.decode)
         grid = route_field(goal.double().numpy(), hazards.double().numpy(),
                            self.hazard_radius, extent=self.extent, cell=self.cell,
                            penalty=self.route_penalty)

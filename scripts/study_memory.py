@@ -1,0 +1,100 @@
+"""Does remembering the last decisions' lidar readings clear the cover's phantoms without
+losing hazards? (issue 10's study)
+
+Drives the Point (or the Car) of Goal1 with random actions held for ``--hold`` decisions
+(as the best preset's random phase; action repeat of ``--repeat`` env steps) and feeds
+every decision's true observation to `LidarCost` with ``decode="cover"``, once with no
+memory and once for each ``--memory``. Counted as in `study_decode.py`: of the hazards
+within ``--near`` metres, how many have a decoded point within ``--match`` metres
+(recall); of the decoded points within ``--reach`` metres, how many lie farther than
+``--phantom`` metres from every true hazard. The ego-motion between decisions is reckoned
+from the observation only (velocimeter, magnetometer); the truth is the simulator's.
+Appends one JSON line to ``--out``.
+
+    .venv/bin/python scripts/study_memory.py --episodes 20 --out runs/study/memory.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+import torch
+
+import course_lib
+from course_lib.envs.lidar import MAX_DIST
+from course_lib.mpc.agent import ActionRepeat
+from course_lib.planners import LidarCost
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", default="course_lib/SafePointGoal1-v0")
+    p.add_argument("--episodes", type=int, default=20)
+    p.add_argument("--repeat", type=int, default=4)
+    p.add_argument("--hold", type=int, default=4)
+    p.add_argument("--memory", type=int, nargs="+", default=[5, 25, 100])
+    p.add_argument("--near", type=float, default=1.0)
+    p.add_argument("--match", type=float, default=0.1)
+    p.add_argument("--phantom", type=float, default=0.3)
+    p.add_argument("--reach", type=float, default=1.5)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True)
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    env = ActionRepeat(course_lib.make(args.env), args.repeat)
+    inner = env.unwrapped
+    dt = inner.dt * args.repeat
+    names = ["cover"] + [f"memory{m}" for m in args.memory]
+    costs = [LidarCost(inner.obs_layout, dt, substeps=args.repeat, decode="cover",
+                       heading="magnetometer", max_dist=MAX_DIST, memory=m)
+             for m in [0] + args.memory]
+    counts = {"near": 0, "decisions": 0, **{f"{n}_{k}": 0 for n in names
+                                            for k in ("hit", "points", "phantom")}}
+    rng = np.random.default_rng(args.seed)
+    low, high = env.action_space.low, env.action_space.high
+    for episode in range(args.episodes):
+        obs, _ = env.reset(seed=args.seed * 100_000 + episode)
+        for cost in costs:
+            cost.reset()
+        hazards = inner.hazard_positions
+        action, left, done = None, 0, False
+        while not done:
+            state = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
+            c, s = np.cos(inner.robot_yaw), np.sin(inner.robot_yaw)
+            ego = (hazards - inner.robot_pos) @ np.array([[c, -s], [s, c]])  # robot frame
+            near = ego[np.linalg.norm(ego, axis=1) <= args.near]
+            for name, cost in zip(names, costs, strict=True):
+                pts = cost.hazards(state).numpy()
+                if len(pts) == 0:
+                    continue
+                if len(near):
+                    gap = np.linalg.norm(near[:, None] - pts[None], axis=-1)
+                    counts[f"{name}_hit"] += int((gap.min(1) <= args.match).sum())
+                pts = pts[np.linalg.norm(pts, axis=1) <= args.reach]
+                counts[f"{name}_points"] += len(pts)
+                far = np.linalg.norm(pts[:, None] - ego[None], axis=-1).min(1) > args.phantom
+                counts[f"{name}_phantom"] += int(far.sum())
+            counts["near"] += len(near)
+            counts["decisions"] += 1
+            if left == 0:
+                action, left = rng.uniform(low, high), args.hold
+            left -= 1
+            obs, _, _, terminated, truncated, _ = env.step(action)
+            done = terminated or truncated
+    line = {"env": args.env, "episodes": args.episodes, "repeat": args.repeat,
+            "hold": args.hold, "near": args.near, "match": args.match,
+            "phantom": args.phantom, "reach": args.reach, **counts}
+    for name in names:
+        line[f"{name}_recall"] = counts[f"{name}_hit"] / max(counts["near"], 1)
+        line[f"{name}_points_per_decision"] = counts[f"{name}_points"] / counts["decisions"]
+        line[f"{name}_phantom_share"] = (counts[f"{name}_phantom"]
+                                         / max(counts[f"{name}_points"], 1))
+    print(json.dumps(line))
+    with open(args.out, "a") as fh:
+        fh.write(json.dumps(line) + "\n")
+
+
+if __name__ == "__main__":
+    main()
