@@ -17,8 +17,9 @@ Measures, on the CPU:
    reward of the way round the hazards (``route=True``: a grid Dijkstra per decision),
    the lidar's reward with the cost of the cover of what the lidar may show
    (``decode="cover"``, on random readings in every bin: an upper bound), the same
-   cover less what the last 25 decisions' readings rule out (``memory=25``), and an
-   ensemble of 5 members in place of the one network.
+   cover less what the last 25 decisions' readings rule out (``memory=25``), that with
+   the way round the hazards it sees (the Point preset's pair), and an ensemble of 5
+   members in place of the one network.
 
 Timings are medians over repeated decisions after a warm-up. Not part of the test suite.
 """
@@ -89,6 +90,9 @@ def option_table() -> dict:
     memory = LidarCost(car.obs_layout, car.dt * 4, substeps=4, margin=0.05, decode="cover",
                        memory=25)
     route = LidarReward(car.obs_layout, car.dt * 4, substeps=4, route=True, hazard_radius=0.25)
+    # the Point preset's pair: the way round the hazards that cost sees, 10 cm off them
+    memory_route = LidarReward(car.obs_layout, car.dt * 4, substeps=4, route=True,
+                               hazard_radius=0.35, hazards=memory.hazards)
 
     config = ModelConfig(hidden_sizes=(200, 200, 200), separate_reward=True,
                          separate_cost=True, cost_head="classifier", cost_input="next_state",
@@ -111,6 +115,8 @@ def option_table() -> dict:
             ("lidar_cover_reward", {"cost_fn": cover, "reward_fn": goal}, Objective(), None),
             ("lidar_memory_reward", {"cost_fn": memory, "reward_fn": goal}, Objective(),
              None),
+            ("lidar_memory_route", {"cost_fn": memory, "reward_fn": memory_route},
+             Objective(), None),
             ("ensemble5", {}, Objective(), None)):
         planner = CEM(ensemble if name == "ensemble5" else model, LOW, HIGH, horizon=10,
                       n_samples=400, n_elites=40,

@@ -38,7 +38,8 @@ SHOWN = ("action_repeat", "obs_nearest", "random_hold", "planner", "horizon", "s
          "cost_penalty", "objective", "cost_threshold", "shield", "ensemble_size",
          "disagreement_penalty", "value_weight", "cost_to_go_weight", "return_mode",
          "keep_elites", "noise_beta", "replan_every", "test_split", "epochs",
-         "cost_source", "lidar_margin", "reward_source", "lidar_heading", "random_episodes",
+         "cost_source", "lidar_margin", "reward_source", "lidar_heading", "lidar_decode",
+         "lidar_memory", "lidar_graded", "route_clearance", "random_episodes",
          "episodes_per_iteration")
 
 
@@ -290,6 +291,12 @@ LEVER_GROUPS = {
                                      "over the whole of each bin that may hide a hazard "
                                      "(lesson 24); the lidar reward and magnetometer heading "
                                      "throughout",
+    "levers_point_eval.jsonl": "SafePointGoal1: the best preset's own three runs "
+                               "(`point_best_reward_s*`, the same models as "
+                               "`point_model1_s*`) played on their own evaluation episodes "
+                               "(`planner_probe.py --episode-seeds eval`), under the "
+                               "planner changes of lesson 25; 'none' would be the preset as "
+                               "it was, whose evaluation is the closed-loop table's",
     "levers_car_reward.jsonl": "SafeCarGoal1: the best preset's Car models after the random "
                                "phase (`car_first_s*`: `car_best_lidar_s*`'s config and "
                                "seeds, rerun under MuJoCo 4.1.0), the same changes as on the "
@@ -569,8 +576,52 @@ def continued_from(run: Path) -> str | None:
     return None if record is None or record["changes"] else Path(record["source"]).name
 
 
+def _replayed(study: Path | None, targets: dict[str, float], mode: str) -> list[str]:
+    """Lines for runs whose model, played under the preset as it is now on the run's own
+    evaluation episodes (lever rows with ``episode_seeds == "eval"``), stands for a run
+    of that preset: the random phase and the fit do not depend on the planner, and an
+    unchanged planner repeats the run's evaluation exactly (tests/test_planner_probe.py)."""
+    if study is None or not Path(study).is_dir():
+        return []
+    per_env, lines = {}, []
+    for path in sorted(Path(study).glob("levers*.jsonl")):
+        for row in _jsonl(path):
+            run = Path(study) / Path(str(row["run"])).name
+            if row.get("episode_seeds") != "eval" or not (run / "config.json").exists():
+                continue
+            config = {**_preset_config(run), **row["set"]}
+            env_id = config.get("env_id")
+            if env_id not in targets or not _is_best(config, mode):
+                continue
+            progress = read_progress(run)
+            steps = max(r["env_steps"] for r in progress)
+            hours = max(r["wall_s"] for r in progress) / 3600
+            m = _means(row["episodes"])
+            per_env.setdefault(env_id, []).append((m, steps, hours))
+            lines.append(f"* `{run.name}`'s model under the preset as it is now "
+                         f"({env_id.split('/')[-1]}; its changes: "
+                         + ", ".join(f"{k}={v}" for k, v in row["set"].items())
+                         + f"), on the run's own {len(row['episodes'])} evaluation "
+                         f"episodes: return {m['ep_return']:.2f}, cost {m['ep_cost']:.1f} "
+                         f"(median {m['cost_median']:.0f}), goals {m['goals']:.1f}; the run "
+                         f"took {steps:,} env steps and {hours:.1f} h.")
+    for env_id, items in per_env.items():
+        if len(items) < 2:
+            continue
+        ret = np.asarray([m["ep_return"] for m, _, _ in items])
+        cost = np.asarray([m["ep_cost"] for m, _, _ in items])
+        met = (ret.mean() >= targets[env_id] and cost.mean() <= TARGET_COST
+               and max(st for _, st, _ in items) <= TARGET_STEPS
+               and all(h <= TARGET_HOURS for _, _, h in items))
+        lines.append(f"* {env_id.split('/')[-1]}, the preset as it is now, {len(items)} "
+                     f"training seeds (the runs above, replayed): return {ret.mean():.2f} ± "
+                     f"{ret.std():.2f}, cost {cost.mean():.1f} ± {cost.std():.1f}. Target on "
+                     f"the seeds' mean: {'met' if met else 'not met'}.")
+    return lines
+
+
 def _target_line(runs: list[Path], targets: dict[str, float] = TARGET_RETURN,
-                 mode: str = "interactive") -> list[str]:
+                 mode: str = "interactive", study: Path | None = None) -> list[str]:
     # a fork with changes is a paired probe, not a new run; one without continues its
     # source, and then stands in for it (its rounds include the source's)
     source = {r: continued_from(r) for r in runs}
@@ -580,7 +631,8 @@ def _target_line(runs: list[Path], targets: dict[str, float] = TARGET_RETURN,
             and _preset_config(r).get("eval_episodes", 1) > 0]
     continued = {source[r] for r in best if source[r]}
     best = [r for r in best if r.name not in continued]
-    if not best:
+    replayed = _replayed(study, targets, mode)
+    if not best and not replayed:
         return []
     lines, per_env, hours_of = [], {}, {}
     for run in best:
@@ -618,7 +670,7 @@ def _target_line(runs: list[Path], targets: dict[str, float] = TARGET_RETURN,
                      f"and {hours:.1f} h. Target: return ≥ {goal:.0f} at cost ≤ "
                      f"{TARGET_COST:.0f} within {TARGET_STEPS:,} steps and {TARGET_HOURS:.0f} "
                      f"h: {'met' if met else 'not met'}.")
-    if not lines:
+    if not lines and not replayed:
         return []
     for env_id, items in per_env.items():
         if len(items) < 2:
@@ -652,8 +704,12 @@ def _target_line(runs: list[Path], targets: dict[str, float] = TARGET_RETURN,
             "rounds. "
             "Hours are the run's own wall clock (a fork's include its source's), its "
             "evaluation episodes included; the study ran two or more jobs at a time on the "
-            "two cores, one thread each.", "",
-            *lines, ""]
+            "two cores, one thread each. Where the preset's planner changed after its "
+            "runs, those runs' models (the planner does not shape the random phase or the "
+            "fit) are played under the preset as it is now on the runs' own evaluation "
+            "episodes (`planner_probe.py --episode-seeds eval`; with the planner unchanged "
+            "this repeats the run's evaluation exactly) and listed as replayed.", "",
+            *lines, *replayed, ""]
 
 
 def study_section(study: Path, baseline_runs: list[Path] = ()) -> list[str]:
@@ -676,7 +732,7 @@ def study_section(study: Path, baseline_runs: list[Path] = ()) -> list[str]:
              *_closed_loop_table(runs), ""]
     parts += _paired_lines(runs)
     parts += _random_phase_lines(runs)
-    parts += _target_line(runs)
+    parts += _target_line(runs, study=study)
     parts += _probe_lines(study)
     lessons = study / "lessons.md"
     if lessons.exists():

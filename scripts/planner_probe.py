@@ -5,6 +5,9 @@ shield change, so the differences are the planner's alone. Appends one JSON line
 condition to ``--out`` (resumable: conditions already there are skipped). A condition
 with ``value_weight`` or ``cost_to_go_weight`` on a model saved without a value fits one
 first, on the run's MPC episodes up to ``--iteration`` (as the loop would have).
+The lever table's episode seeds are its own; with ``--episode-seeds eval`` they are the
+run's own evaluation episodes, which an unchanged setting repeats exactly (a test), so
+a changed one is measured on the episodes a run with it would have played.
 
     .venv/bin/python scripts/planner_probe.py runs/study/car_heads_s0 --iteration 1 \\
         --episodes 3 --out runs/study/planner_probe.jsonl \\
@@ -59,6 +62,12 @@ def main() -> None:
     p.add_argument("--out", required=True)
     p.add_argument("--set", action="append", default=[], help="k=v,k=v (one condition)")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--episode-seeds", choices=("lever", "eval"), default="lever",
+                   help="lever: the lever table's own episodes (the default); eval: the "
+                        "run's own evaluation episodes, as the loop plays them after the "
+                        "fit, so a setting is measured on the episodes a preset run with "
+                        "it would have played (the model is the same: the random phase "
+                        "and fit do not depend on the planner)")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     folder = RunFolder.open(args.run)
@@ -69,11 +78,13 @@ def main() -> None:
     out = Path(args.out)
     done = set()
     if out.exists():
-        done = {(r["run"], r["iteration"], json.dumps(r["set"], sort_keys=True))
+        done = {(r["run"], r["iteration"], json.dumps(r["set"], sort_keys=True),
+                 r.get("episode_seeds", "lever"))
                 for r in map(json.loads, out.read_text().splitlines())}
     for text in args.set or [""]:
         changes = parse(text) if text else {}
-        key = (str(args.run), iteration, json.dumps(changes, sort_keys=True))
+        key = (str(args.run), iteration, json.dumps(changes, sort_keys=True),
+               args.episode_seeds)
         if key in done:
             continue
         cfg = base.replace(**changes)
@@ -94,13 +105,16 @@ def main() -> None:
             agent = ShieldedAgent(make_shield(cfg, env, model), agent)
         eps = []
         for i in range(args.episodes):
-            ep = run_episode(env, agent, seed=episode_seed(base.seed + 20_000, iteration,
-                                                           "evaluate", i))
+            seed = (episode_seed(base.seed, iteration, "eval", i)
+                    if args.episode_seeds == "eval"
+                    else episode_seed(base.seed + 20_000, iteration, "evaluate", i))
+            ep = run_episode(env, agent, seed=seed, max_steps=cfg.max_episode_steps)
             eps.append({"ep_return": ep.ep_return, "ep_cost": ep.ep_cost, "goals": ep.goals,
                         "plan_ms": ep.plan_ms})
             print(changes, i, f"return {ep.ep_return:.2f} cost {ep.ep_cost:.0f} goals "
                   f"{ep.goals} plan {ep.plan_ms:.0f} ms", flush=True)
         row = {"run": str(args.run), "iteration": iteration, "set": changes,
+               **({"episode_seeds": "eval"} if args.episode_seeds == "eval" else {}),
                "episodes": eps, "time": time.strftime("%Y-%m-%d %H:%M:%S")}
         for k in ("ep_return", "ep_cost", "goals"):
             row[f"{k}_mean"] = float(np.mean([e[k] for e in eps]))

@@ -317,3 +317,30 @@ RUNS="point_model1_s2" ITER=1 OUT=levers_point_reward.jsonl \
 # each bin that may hide a hazard: `git checkout d9a86ed`, then
 #   RUNS="point_model1_s0 point_model1_s1" ITER=1 OUT=levers_point_cover_bins.jsonl \
 #     bash scripts/study_levers.sh $S,lidar_decode=cover
+# 26. Why the Point stalls (lesson 25): two of seed 0's stalled lever episodes replayed
+# under the cover with a longer plan and a discount; the memory of past readings against
+# the cover's phantoms (held random actions); then the way round the hazards as the
+# reward, over the cover less what the memory rules out, kept 10 cm off, on the lever
+# table and on the preset runs' own evaluation episodes
+C=$S,lidar_decode=cover
+[ -s "$ROOT/stall_replays.jsonl" ] || $PY scripts/study_stall_replay.py \
+  "$ROOT/point_model1_s0" --episodes 0 2 --out "$ROOT/stall_replays.jsonl" \
+  --set $C --set $C,horizon=30 --set $C,discount=0.9 \
+  --set reward_source=lidar_route,lidar_heading=magnetometer,lidar_decode=cover
+[ -s "$ROOT/stall_replays_e0.jsonl" ] || $PY scripts/study_stall_replay.py \
+  "$ROOT/point_model1_s0" --episodes 0 --out "$ROOT/stall_replays_e0.jsonl" \
+  --set $C,return_mode=best --set $C,return_mode=best,noise_beta=2,keep_elites=0.3
+[ -s "$ROOT/memory.jsonl" ] || $PY scripts/study_memory.py --episodes 20 \
+  --out "$ROOT/memory.jsonl"
+B=reward_source=lidar_route,lidar_heading=magnetometer,lidar_decode=cover,lidar_memory=25,route_clearance=0.1
+RUNS="point_model1_s0 point_model1_s1" ITER=1 OUT=levers_point_reward.jsonl \
+  bash scripts/study_levers.sh $C,lidar_memory=25
+RUNS="point_model1_s0 point_model1_s1 point_model1_s2" ITER=1 OUT=levers_point_reward.jsonl \
+  bash scripts/study_levers.sh $B
+RUNS="point_model1_s1" ITER=1 OUT=levers_point_reward.jsonl \
+  bash scripts/study_levers.sh $B,lidar_graded=true
+for s in 0 1 2; do
+  $PY scripts/planner_probe.py "$ROOT/point_best_reward_s$s" --iteration 1 --episodes 10 \
+    --episode-seeds eval --out "$ROOT/levers_point_eval.jsonl" --set $B \
+    >> "$ROOT/levers_point_eval.log" 2>&1
+done

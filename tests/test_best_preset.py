@@ -75,7 +75,12 @@ def test_best_preset_is_a_preset_with_its_levers():
     # ... and its reward, too, is read off the lidar, along a path headed by the
     # magnetometer; the Car keeps its learned reward
     assert (point.reward_source, point.lidar_heading, point.iterations) == (
-        "lidar", "magnetometer", 1)
+        "lidar_route", "magnetometer", 1)
+    # ... with the hazards covered where the lidar may hide them, less what the last
+    # decisions ruled out, and the way round them kept 10 cm off
+    assert (point.lidar_decode, point.lidar_memory, point.route_clearance) == (
+        "cover", 25, 0.1)
+    assert (cfg.lidar_decode, cfg.lidar_memory, cfg.route_clearance) == ("peaks", 0, 0.0)
     assert (cfg.reward_source, cfg.lidar_heading) == ("model", "gyro")
     assert PRESETS["thesis"] == {}
     # elsewhere (the point mass: no lidar) the preset keeps the plain state

@@ -139,6 +139,22 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     assert continued_from(study / "pm_best_more_s0") == "pm_best_s0"
     assert continued_from(study / "pm_best_h3_s0") is None
     assert continued_from(study / "pm_best_s0") is None
+    # a run's model replayed on its own evaluation episodes under the preset as it is
+    # now stands for a run of it; under another planner it does not
+    replay = lambda run, changes: {"run": f"runs/study/{run}", "iteration": 2,  # noqa: E731
+                                   "set": changes, "episode_seeds": "eval",
+                                   "episodes": [ep(2, 1), ep(4, 3)]}
+    (study / "levers_pm_eval.jsonl").write_text(
+        json.dumps(replay("pm_best_s0", {})) + "\n"
+        + json.dumps(replay("pm_best_more_s0", {})) + "\n"
+        + json.dumps(replay("pm_best_s0", {"horizon": 3})) + "\n")
+    replayed = "\n".join(_target_line([], {"course_lib/PointMass-v0": 2.5}, mode="ci",
+                                       study=study))
+    assert "`pm_best_s0`'s model under the preset as it is now" in replayed
+    assert "return 3.00, cost 2.0" in replayed and "horizon=3" not in replayed
+    assert "2 training seeds (the runs above, replayed): return 3.00 ± 0.00" in replayed
+    assert "Target on the seeds' mean: met." in replayed
+    (study / "levers_pm_eval.jsonl").unlink()
     target = "\n".join(_target_line(sorted(p for p in study.iterdir() if p.is_dir()),
                                     {"course_lib/PointMass-v0": -1e9}, mode="ci"))
     assert "* `pm_best_more_s0` (`pm_best_s0` continued unchanged) (PointMass-v0): " in target

@@ -383,11 +383,17 @@ ENV_REFINEMENTS: dict[str, dict[str, dict]] = {
         # cost as on the Car (an eighth of the learned cost's at equal return, lesson 22).
         # Its learned reward held it to return 7-11 even with no cost at all; the reward
         # read off the goal lidar along a path headed by the predicted magnetometer
-        # (lesson 23) raises it by half on the same models. The random phase only, as the Car
-        # (a round with the lidar's cost lowered the return on the one seed that had it).
+        # (lesson 23) raises it by half on the same models. Its entries into hazards were
+        # hazards the lidar hid: the cost covers where they may be, less what the last 25
+        # decisions' readings rule out (lessons 24-25); its stalls in front of rows of
+        # hazards end when the reward is the fall in the way round them, kept 10 cm off
+        # (lesson 25). The random phase only, as the Car (a round with the lidar's cost
+        # lowered the return on the one seed that had it).
         "course_lib/SafePointGoal1-v0": {**_NEAREST, "horizon": 15, "cost_source": "lidar",
-                                         "lidar_margin": 0.05, "reward_source": "lidar",
-                                         "lidar_heading": "magnetometer", "iterations": 1},
+                                         "lidar_margin": 0.05, "reward_source": "lidar_route",
+                                         "lidar_heading": "magnetometer",
+                                         "lidar_decode": "cover", "lidar_memory": 25,
+                                         "route_clearance": 0.1, "iterations": 1},
         "course_lib/SafePointGoal0-v0": {"horizon": 15},
     },
 }
