@@ -284,7 +284,10 @@ LEVER_GROUPS = {
                                  "the reward read off the goal lidar along a path whose "
                                  "heading is read off the predicted magnetometer (lesson 23), "
                                  "then with a larger penalty and with the hazards covered "
-                                 "where the lidar may hide them (lesson 24); "
+                                 "where the lidar may hide them (lesson 24), and with the "
+                                 "way round them as the reward, over the cover less what "
+                                 "the last decisions' readings rule out (lesson 25, the "
+                                 "preset now); "
                                  "'none' is the preset as it was before lesson 23",
     "levers_point_cover_bins.jsonl": "SafePointGoal1: the same `point_model1_s*` models with "
                                      "the cover as first written (commit d9a86ed), an arc "

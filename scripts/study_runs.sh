@@ -344,3 +344,6 @@ for s in 0 1 2; do
     --episode-seeds eval --out "$ROOT/levers_point_eval.jsonl" --set $B \
     >> "$ROOT/levers_point_eval.log" 2>&1
 done
+# ... and the new preset run afresh on seed 0 (random phase, fit, evaluation): its
+# evaluation repeats the replayed row of point_best_reward_s0 episode for episode
+run point_best_route_s0 1 --env course_lib/SafePointGoal1-v0 --preset best --seed 0
