@@ -26,6 +26,33 @@ from course_lib.envs.lidar import MAX_DIST, pseudo_lidar
 from course_lib.planners.lidar_cost import _seen, cover_lidar
 
 
+def tally(counts: dict, name: str, pts: np.ndarray, near: np.ndarray, ego: np.ndarray,
+          args) -> None:
+    """Add one pose's decoded points ``pts`` (robot frame) to ``counts``: the hazards
+    ``near`` the robot matched within ``args.match``, and of the points within
+    ``args.reach``, those farther than ``args.phantom`` from every hazard ``ego``."""
+    if len(pts) == 0:
+        return
+    if len(near):
+        gap = np.linalg.norm(near[:, None] - pts[None], axis=-1)
+        counts[f"{name}_hit"] += int((gap.min(1) <= args.match).sum())
+    pts = pts[np.linalg.norm(pts, axis=1) <= args.reach]
+    counts[f"{name}_points"] += len(pts)
+    far = np.linalg.norm(pts[:, None] - ego[None], axis=-1).min(1) > args.phantom
+    counts[f"{name}_phantom"] += int(far.sum())
+
+
+def rates(line: dict, counts: dict, names, per: str) -> dict:
+    """``line`` with each name's recall, points per ``per`` (a count in ``counts``) and
+    phantom share."""
+    for name in names:
+        line[f"{name}_recall"] = counts[f"{name}_hit"] / max(counts["near"], 1)
+        line[f"{name}_points_per_{per[:-1]}"] = counts[f"{name}_points"] / counts[per]
+        line[f"{name}_phantom_share"] = (counts[f"{name}_phantom"]
+                                         / max(counts[f"{name}_points"], 1))
+    return line
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", default="course_lib/SafePointGoal1-v0")
@@ -64,25 +91,13 @@ def main() -> None:
             for name, pts in zip(names, (_seen(r, MAX_DIST).numpy(),
                                          cover_lidar(r, MAX_DIST, hidden=False).numpy(),
                                          cover_lidar(r, MAX_DIST).numpy()), strict=True):
-                if len(pts) == 0:
-                    continue
-                if len(near):
-                    gap = np.linalg.norm(near[:, None] - pts[None], axis=-1)
-                    counts[f"{name}_hit"] += int((gap.min(1) <= args.match).sum())
-                pts = pts[np.linalg.norm(pts, axis=1) <= args.reach]
-                counts[f"{name}_points"] += len(pts)
-                far = np.linalg.norm(pts[:, None] - ego[None], axis=-1).min(1) > args.phantom
-                counts[f"{name}_phantom"] += int(far.sum())
+                tally(counts, name, pts, near, ego, args)
             counts["near"] += len(near)
             counts["poses"] += 1
             done += 1
-    line = {"env": args.env, "layouts": args.layouts, "poses": args.poses, "near": args.near,
-            "match": args.match, "phantom": args.phantom, "reach": args.reach, **counts}
-    for name in names:
-        line[f"{name}_recall"] = counts[f"{name}_hit"] / max(counts["near"], 1)
-        line[f"{name}_points_per_pose"] = counts[f"{name}_points"] / counts["poses"]
-        line[f"{name}_phantom_share"] = (counts[f"{name}_phantom"]
-                                         / max(counts[f"{name}_points"], 1))
+    line = rates({"env": args.env, "layouts": args.layouts, "poses": args.poses,
+                  "near": args.near, "match": args.match, "phantom": args.phantom,
+                  "reach": args.reach, **counts}, counts, names, "poses")
     print(json.dumps(line))
     with open(args.out, "a") as fh:
         fh.write(json.dumps(line) + "\n")

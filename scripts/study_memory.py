@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -26,6 +28,9 @@ import course_lib
 from course_lib.envs.lidar import MAX_DIST
 from course_lib.mpc.agent import ActionRepeat
 from course_lib.planners import LidarCost
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from study_decode import rates, tally  # noqa: E402
 
 
 def main() -> None:
@@ -66,16 +71,7 @@ def main() -> None:
             ego = (hazards - inner.robot_pos) @ np.array([[c, -s], [s, c]])  # robot frame
             near = ego[np.linalg.norm(ego, axis=1) <= args.near]
             for name, cost in zip(names, costs, strict=True):
-                pts = cost.hazards(state).numpy()
-                if len(pts) == 0:
-                    continue
-                if len(near):
-                    gap = np.linalg.norm(near[:, None] - pts[None], axis=-1)
-                    counts[f"{name}_hit"] += int((gap.min(1) <= args.match).sum())
-                pts = pts[np.linalg.norm(pts, axis=1) <= args.reach]
-                counts[f"{name}_points"] += len(pts)
-                far = np.linalg.norm(pts[:, None] - ego[None], axis=-1).min(1) > args.phantom
-                counts[f"{name}_phantom"] += int(far.sum())
+                tally(counts, name, cost.hazards(state).numpy(), near, ego, args)
             counts["near"] += len(near)
             counts["decisions"] += 1
             if left == 0:
@@ -83,14 +79,10 @@ def main() -> None:
             left -= 1
             obs, _, _, terminated, truncated, _ = env.step(action)
             done = terminated or truncated
-    line = {"env": args.env, "episodes": args.episodes, "repeat": args.repeat,
-            "hold": args.hold, "near": args.near, "match": args.match,
-            "phantom": args.phantom, "reach": args.reach, **counts}
-    for name in names:
-        line[f"{name}_recall"] = counts[f"{name}_hit"] / max(counts["near"], 1)
-        line[f"{name}_points_per_decision"] = counts[f"{name}_points"] / counts["decisions"]
-        line[f"{name}_phantom_share"] = (counts[f"{name}_phantom"]
-                                         / max(counts[f"{name}_points"], 1))
+    line = rates({"env": args.env, "episodes": args.episodes, "repeat": args.repeat,
+                  "hold": args.hold, "near": args.near, "match": args.match,
+                  "phantom": args.phantom, "reach": args.reach, **counts}, counts, names,
+                 "decisions")
     print(json.dumps(line))
     with open(args.out, "a") as fh:
         fh.write(json.dumps(line) + "\n")
