@@ -26,6 +26,23 @@ from course_lib.envs.lidar import MAX_DIST, pseudo_lidar
 from course_lib.planners.lidar_cost import _seen, cover_lidar
 
 
+def add_tally_args(p: argparse.ArgumentParser) -> None:
+    """The options `tally` reads (distances in metres), the seed and the output file."""
+    p.add_argument("--near", type=float, default=1.0)
+    p.add_argument("--match", type=float, default=0.1)
+    p.add_argument("--phantom", type=float, default=0.3)
+    p.add_argument("--reach", type=float, default=1.5)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True)
+
+
+def emit(line: dict, out: str) -> None:
+    """Print ``line`` and append it to ``out`` as one JSON line."""
+    print(json.dumps(line))
+    with open(out, "a") as fh:
+        fh.write(json.dumps(line) + "\n")
+
+
 def tally(counts: dict, name: str, pts: np.ndarray, near: np.ndarray, ego: np.ndarray,
           args) -> None:
     """Add one pose's decoded points ``pts`` (robot frame) to ``counts``: the hazards
@@ -58,12 +75,7 @@ def main() -> None:
     p.add_argument("--env", default="course_lib/SafePointGoal1-v0")
     p.add_argument("--layouts", type=int, default=100)
     p.add_argument("--poses", type=int, default=50)
-    p.add_argument("--near", type=float, default=1.0)
-    p.add_argument("--match", type=float, default=0.1)
-    p.add_argument("--phantom", type=float, default=0.3)
-    p.add_argument("--reach", type=float, default=1.5)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True)
+    add_tally_args(p)
     args = p.parse_args()
     env = course_lib.make(args.env)
     inner = env.unwrapped
@@ -98,9 +110,7 @@ def main() -> None:
     line = rates({"env": args.env, "layouts": args.layouts, "poses": args.poses,
                   "near": args.near, "match": args.match, "phantom": args.phantom,
                   "reach": args.reach, **counts}, counts, names, "poses")
-    print(json.dumps(line))
-    with open(args.out, "a") as fh:
-        fh.write(json.dumps(line) + "\n")
+    emit(line, args.out)
 
 
 if __name__ == "__main__":

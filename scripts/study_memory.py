@@ -17,7 +17,6 @@ Appends one JSON line to ``--out``.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -30,7 +29,7 @@ from course_lib.mpc.agent import ActionRepeat
 from course_lib.planners import LidarCost
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from study_decode import rates, tally  # noqa: E402
+from study_decode import add_tally_args, emit, rates, tally  # noqa: E402
 
 
 def main() -> None:
@@ -40,12 +39,7 @@ def main() -> None:
     p.add_argument("--repeat", type=int, default=4)
     p.add_argument("--hold", type=int, default=4)
     p.add_argument("--memory", type=int, nargs="+", default=[5, 25, 100])
-    p.add_argument("--near", type=float, default=1.0)
-    p.add_argument("--match", type=float, default=0.1)
-    p.add_argument("--phantom", type=float, default=0.3)
-    p.add_argument("--reach", type=float, default=1.5)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True)
+    add_tally_args(p)
     args = p.parse_args()
     torch.set_num_threads(1)
     env = ActionRepeat(course_lib.make(args.env), args.repeat)
@@ -83,9 +77,7 @@ def main() -> None:
                   "hold": args.hold, "near": args.near, "match": args.match,
                   "phantom": args.phantom, "reach": args.reach, **counts}, counts, names,
                  "decisions")
-    print(json.dumps(line))
-    with open(args.out, "a") as fh:
-        fh.write(json.dumps(line) + "\n")
+    emit(line, args.out)
 
 
 if __name__ == "__main__":
