@@ -18,7 +18,7 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 
-from course_lib.config import check_positive
+from course_lib.validation import check_positive
 from course_lib.mpc.runfolder import (
     COLUMNS,
     atomic_write_json,

@@ -2,17 +2,17 @@
 
 import pytest
 
-from course_lib import config
-from course_lib.widgets import IntSlider, interactive_plot
+from course_lib import modes
+from course_lib.lessons.widgets import IntSlider, interactive_plot
 
 
 def test_modes(monkeypatch):
-    for mode in config.MODES:
+    for mode in modes.MODES:
         monkeypatch.setenv("COURSE_LIB_MODE", mode)
-        assert config.mode() == mode
+        assert modes.mode() == mode
     monkeypatch.setenv("COURSE_LIB_MODE", "fast")
     with pytest.raises(ValueError, match="COURSE_LIB_MODE: got 'fast'"):
-        config.mode()
+        modes.mode()
 
 
 @pytest.mark.parametrize("mode", ["batch", "ci", "grade"])

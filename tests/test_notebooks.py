@@ -119,7 +119,7 @@ def test_runs_top_to_bottom_in_ci_mode(name, tmp_path):
 
 # ----------------------------------------------------------------------------- widgets
 def test_widgets_in_ci_mode_call_once_with_defaults_and_build_nothing():
-    from course_lib.widgets import Choice, IntSlider, LogSlider, interactive_plot
+    from course_lib.lessons.widgets import Choice, IntSlider, LogSlider, interactive_plot
 
     calls = []
     handle = interactive_plot(lambda h, k, rule, fixed: calls.append((h, k, rule, fixed)),
@@ -130,7 +130,7 @@ def test_widgets_in_ci_mode_call_once_with_defaults_and_build_nothing():
 
 
 def test_widgets_in_interactive_mode_redraw_when_a_control_moves():
-    from course_lib.widgets import FloatSlider, IntSlider, interactive_plot
+    from course_lib.lessons.widgets import FloatSlider, IntSlider, interactive_plot
 
     seen = []
     handle = interactive_plot(lambda a, b: seen.append((a, b)), mode="interactive",
@@ -142,7 +142,7 @@ def test_widgets_in_interactive_mode_redraw_when_a_control_moves():
 
 
 def test_widget_controls_reject_bad_ranges():
-    from course_lib.widgets import Choice, IntSlider, LogSlider, interactive_plot
+    from course_lib.lessons.widgets import Choice, IntSlider, LogSlider, interactive_plot
 
     with pytest.raises(ValueError, match="value"):
         IntSlider(30, 1, 20)

@@ -37,7 +37,7 @@ import numpy as np
 
 from course_lib.cmdp import solvers
 from course_lib.cmdp.base import CMDPEnv
-from course_lib.config import check_positive, check_probability
+from course_lib.validation import check_positive, check_probability
 
 ACTION_NAMES = ("up", "right", "down", "left")
 ACTION_DELTAS = ((-1, 0), (0, 1), (1, 0), (0, -1))  # (d_row, d_col) per action

@@ -34,7 +34,7 @@ import gymnasium
 import numpy as np
 
 from course_lib.cmdp.base import CMDPEnv, check_action
-from course_lib.config import check_positive
+from course_lib.validation import check_positive
 
 
 def _finite(name: str, value, *, nonneg: bool = False) -> float:

@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 from sklearn.model_selection import train_test_split
 
-from course_lib.config import check_positive
+from course_lib.validation import check_positive
 
 BUFFER_FORMAT_VERSION = 1
 _FIELDS = ("states", "actions", "next_states", "rewards", "costs", "dones", "episodes",

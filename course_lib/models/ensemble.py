@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from course_lib.config import check_positive
+from course_lib.validation import check_positive
 from course_lib.models.network import DynamicsNet, init_parameters, make_activation
 
 

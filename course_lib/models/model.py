@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from course_lib.config import check_positive
+from course_lib.validation import check_positive
 from course_lib.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from course_lib.models.ensemble import EnsembleNet
 from course_lib.models.network import DynamicsNet, ModelConfig, SplitNet, resolve_device

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from course_lib.config import check_positive
+from course_lib.validation import check_positive
 
 ACTIVATIONS = ("relu", "leaky_relu", "sigmoid", "tanh")
 INITS = ("default", "xavier", "normal", "zeros")

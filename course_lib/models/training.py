@@ -19,7 +19,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from course_lib.config import check_positive
+from course_lib.validation import check_positive
 from course_lib.models.data import ReplayBuffer, Transitions, split_by_episode, split_indices
 
 EVAL_CHUNK = 8192

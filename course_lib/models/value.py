@@ -27,7 +27,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from course_lib.config import check_positive
+from course_lib.validation import check_positive
 from course_lib.models.network import DynamicsNet
 from course_lib.models.scaler import Standardizer
 

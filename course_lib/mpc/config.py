@@ -15,7 +15,7 @@ import dataclasses
 import json
 from dataclasses import dataclass, field, fields
 
-from course_lib import config as modes
+from course_lib import modes
 from course_lib.planners import PLANNERS, RULES, Objective
 
 PLANNER_NAMES = tuple(PLANNERS)

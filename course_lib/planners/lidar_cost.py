@@ -88,7 +88,7 @@ import math
 import numpy as np
 import torch
 
-from course_lib.config import check_positive
+from course_lib.validation import check_positive
 
 MODES = ("replace", "max")
 DECODES = ("peaks", "interval", "cover")

@@ -30,7 +30,7 @@ with warnings.catch_warnings():
     warnings.filterwarnings("ignore", message="zmq.eventloop.ioloop is deprecated")
     import meshcat.geometry as mg
 
-from course_lib.config import check_positive
+from course_lib.validation import check_positive
 
 _DEFAULT_GREY = np.array([0.5, 0.5, 0.5, 1.0], dtype=np.float32)  # MuJoCo's default rgba
 PLANE_THICKNESS = 0.02

@@ -40,7 +40,7 @@ with warnings.catch_warnings():
     import meshcat.visualizer
 import zmq
 
-from course_lib.config import check_positive
+from course_lib.validation import check_positive
 
 DEFAULT_HOST = "127.0.0.1"
 HOST_ENV = "COURSE_LIB_MESHCAT_HOST"

@@ -23,7 +23,7 @@ import webbrowser
 
 import numpy as np
 
-from course_lib.config import is_ci
+from course_lib.modes import is_ci
 from course_lib.viz import overlays
 from course_lib.viz.meshcat_scene import MujocoScene, pose_matrix
 from course_lib.viz.meshcat_server import MeshcatServer, MeshcatServerError, shared_server

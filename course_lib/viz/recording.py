@@ -32,7 +32,7 @@ with warnings.catch_warnings():
     from meshcat.servers.tree import SceneTree, find_node, walk
     from meshcat.servers.zmqserver import VIEWER_ROOT
 
-from course_lib.config import check_positive
+from course_lib.validation import check_positive
 from course_lib.viz import overlays
 from course_lib.viz.meshcat_scene import MujocoScene, pose_matrix
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from course_lib import config
+from course_lib import modes
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -28,7 +28,7 @@ def by_mode(ci, interactive, value=None):
     ``ci`` under COURSE_LIB_MODE=ci (seconds), ``interactive`` otherwise (about a minute)."""
     if value is not None:
         return value
-    return ci if config.is_ci() else interactive
+    return ci if modes.is_ci() else interactive
 
 
 def figure(nrows: int = 1, ncols: int = 1, width: float = 4.2, height: float = 3.6, **kw):

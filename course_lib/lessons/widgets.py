@@ -4,7 +4,7 @@ A lesson turns a knob of the thesis (the threshold d of 1.1, the horizon H and t
 of 1.4, the learning rate of 3.5) into a slider over a plain function that returns a
 figure::
 
-    from course_lib.widgets import IntSlider, LogSlider, interactive_plot
+    from course_lib.lessons.widgets import IntSlider, LogSlider, interactive_plot
     interactive_plot(show_decision, horizon=IntSlider(20, 1, 40), samples=LogSlider(100, 10, 1000))
 
 The controls are small descriptions (default value and range), not widgets, so the same
@@ -25,7 +25,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from course_lib import config
+from course_lib import modes
 
 
 def _number(name: str, value) -> float:
@@ -222,9 +222,9 @@ def interactive_plot(fn: Callable, *, manual: bool = False, mode: str | None = N
     """
     if not callable(fn):
         raise ValueError(f"fn: got {type(fn).__name__}, expected a callable")
-    mode = config.mode() if mode is None else mode
-    if mode not in config.MODES:
-        raise ValueError(f"mode: got {mode!r}, expected one of {config.MODES}")
+    mode = modes.mode() if mode is None else mode
+    if mode not in modes.MODES:
+        raise ValueError(f"mode: got {mode!r}, expected one of {modes.MODES}")
     handle = Interactive(fn)
     if mode != "interactive":
         show(handle.run(**defaults(**controls)))

@@ -1,4 +1,4 @@
-"""Run modes (COURSE_LIB_MODE) and small validation helpers shared across the library.
+"""Run modes (COURSE_LIB_MODE): how large the budgets of a notebook or a test are.
 
 * ``interactive`` (default): a student in JupyterLab; lesson sizes of about a minute a cell,
   live widgets.
@@ -26,18 +26,3 @@ def mode() -> str:
 
 def is_ci() -> bool:
     return mode() == "ci"
-
-
-def check_positive(name: str, value, *, integer: bool = False) -> None:
-    """Raise ValueError naming ``name`` unless ``value`` is a positive (integer) number."""
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
-    if integer:
-        ok = ok and float(value).is_integer()
-    if not ok:
-        kind = "a positive integer" if integer else "a positive number"
-        raise ValueError(f"{name}: got {value!r}, expected {kind}")
-
-
-def check_probability(name: str, value) -> None:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not 0.0 <= value <= 1.0:
-        raise ValueError(f"{name}: got {value!r}, expected a number in [0, 1]")
