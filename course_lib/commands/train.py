@@ -5,37 +5,62 @@
     python -m course_lib train --env course_lib/SafeCarGoal1-v0 --preset fast --planner rs \\
         --seed 0 --out runs/car-rs                      # any RunConfig value: --horizon 8 ...
     python -m course_lib train --out runs/car-rs --resume   # after Ctrl-C or a kill
-    python -m course_lib train --fork runs/car-rs --at 2 --out runs/car-rs-h10 --horizon 10 \
-        --iterations 4                                  # the same run from iteration 2 on
     python -m course_lib evaluate runs/car-rs --episodes 10
     python -m course_lib compare runs/car-rs runs/car-cem --out compare.png
     python -m course_lib demo                           # point mass, about a minute
 
 Every value is read as text and checked by `RunConfig`, so a bad one ends in a one-line
-``error: NAME: got ..., expected ...`` and exit code 2 (see `course_lib.cli`).
+``error: NAME: got ..., expected ...`` and exit code 2 (see `course_lib.cli`). A package
+that extends `RunConfig` gets the same commands over its own config class and presets
+with `register(subparsers, Settings(...))`.
 """
 
 from __future__ import annotations
 
 import json
 import typing
-from dataclasses import fields
+from dataclasses import dataclass
 from pathlib import Path
 
-from course_lib.mpc.config import PRESETS, RunConfig
+from course_lib.mpc.config import PRESETS, RunConfig, make_config
 
-# RunConfig fields with their own spelling on the command line (or none).
+# RunConfig settings with their own spelling on the command line (or none).
 _SPECIAL = {"env_id", "progress", "verbose"}
-_HINTS = typing.get_type_hints(RunConfig)
 
 
-def _option_fields():
-    return [f for f in fields(RunConfig) if f.name not in _SPECIAL]
+@dataclass(frozen=True)
+class Settings:
+    """What the commands build runs from: a config class, its presets, and the function
+    that makes a preset's config (``make(preset, **overrides)``)."""
+
+    config_class: type = RunConfig
+    presets: tuple = tuple(PRESETS)
+    make: typing.Callable = make_config
 
 
-def _convert(name: str, text: str):
-    """A command-line string -> the RunConfig field's type; ValueError naming the option."""
-    hint = str(_HINTS[name])
+CORE = Settings()
+
+
+def _hints(config_class) -> dict[str, str]:
+    """Every flat setting name -> the text of its type hint."""
+    out = {}
+    for name, group in config_class.flat_names().items():
+        owner = config_class if group is None else config_class.GROUPS[group]
+        out[name] = str(typing.get_type_hints(owner)[name])
+    return out
+
+
+def _option_names(config_class) -> list[str]:
+    return [n for n in config_class.flat_names() if n not in _SPECIAL]
+
+
+def _default(config_class, name: str):
+    return config_class().get(name)
+
+
+def _convert(config_class, name: str, text: str):
+    """A command-line string -> the setting's type; ValueError naming the option."""
+    hint = _hints(config_class)[name]
     option = "--" + name.replace("_", "-")
     try:
         if text.lower() in ("none", "null") and "None" in hint:
@@ -67,11 +92,15 @@ def _convert(name: str, text: str):
         raise ValueError(f"{option}: got {text!r}, expected {expected}") from None
 
 
-def _config_from_args(args) -> tuple[RunConfig, dict]:
-    from course_lib.mpc.config import make_config
+def given_settings(args, settings: Settings) -> dict:
+    """The settings given on the command line, converted."""
+    cls = settings.config_class
+    return {n: _convert(cls, n, getattr(args, n)) for n in _option_names(cls)
+            if getattr(args, n, None) is not None}
 
-    overrides = {f.name: _convert(f.name, getattr(args, f.name)) for f in _option_fields()
-                 if getattr(args, f.name, None) is not None}
+
+def _config_from_args(args, settings: Settings) -> tuple[RunConfig, dict]:
+    overrides = given_settings(args, settings)
     if args.env is not None:
         overrides["env_id"] = args.env
     if args.no_progress:
@@ -82,14 +111,15 @@ def _config_from_args(args) -> tuple[RunConfig, dict]:
         if args.preset is not None:
             raise ValueError("--config: starts from a saved config instead of a preset; "
                              f"drop --preset {args.preset}")
-        return _saved_config(args.config).replace(**overrides), overrides
+        return _saved_config(args.config, settings).replace(**overrides), overrides
     preset = "fast" if args.preset is None else args.preset
-    if preset not in PRESETS:
-        raise ValueError(f"--preset: got {preset!r}, expected one of {sorted(PRESETS)}")
-    return make_config(preset, **overrides), overrides
+    if preset not in settings.presets:
+        raise ValueError(f"--preset: got {preset!r}, expected one of "
+                         f"{sorted(settings.presets)}")
+    return settings.make(preset, **overrides), overrides
 
 
-def _saved_config(path) -> RunConfig:
+def _saved_config(path, settings: Settings) -> RunConfig:
     """The RunConfig of a run's config.json (or of the run folder that holds one)."""
     import json
     from pathlib import Path
@@ -104,7 +134,10 @@ def _saved_config(path) -> RunConfig:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as err:
         raise ValueError(f"--config: {path} is not valid JSON ({err})") from None
-    return RunConfig.from_dict(data)
+    try:
+        return settings.config_class.from_dict(data)
+    except ValueError as err:
+        raise ValueError(f"--config: {path}: {err}") from None
 
 
 def _check_env(env_id: str) -> None:
@@ -123,41 +156,24 @@ def _quiet(args) -> dict:
 def cmd_train(args) -> int:
     from course_lib.mpc.loop import train
 
-    if args.resume and args.fork is not None:
-        raise ValueError("--resume: continues a run as it is; --fork starts a changed copy; "
-                         "give one of them")
+    settings = args.settings
     if args.resume:
         if args.out is None:
             raise ValueError("--resume: needs --out RUN, the folder of the run to continue")
-        allowed = {"iterations"}
-        given = {f.name for f in _option_fields() if getattr(args, f.name) is not None}
-        if given - allowed or args.env is not None:
-            bad = sorted(given - allowed) + (["env"] if args.env is not None else [])
+        given = set(given_settings(args, settings))
+        if given - {"iterations"} or args.env is not None:
+            bad = sorted(given - {"iterations"}) + (["env"] if args.env is not None else [])
             raise ValueError(f"--resume: the run keeps its own config; cannot change {bad}")
         overrides = _quiet(args)
         if args.iterations is not None:
-            overrides["iterations"] = _convert("iterations", args.iterations)
-        train(out=args.out, resume=True, **overrides)
+            overrides["iterations"] = _convert(settings.config_class, "iterations",
+                                               args.iterations)
+        train(out=args.out, resume=True, config_class=settings.config_class, **overrides)
         return 0
-    if args.fork is not None:
-        from course_lib.mpc.loop import fork
-
-        if args.out is None:
-            raise ValueError("--fork: needs --out NEW, the folder of the new run")
-        if args.env is not None:
-            raise ValueError("--fork: the fork keeps the env of its source; drop --env")
-        overrides = {f.name: _convert(f.name, getattr(args, f.name)) for f in _option_fields()
-                     if getattr(args, f.name) is not None}
-        at = None if args.at is None else _int("--at", args.at, 1)
-        fork(args.fork, args.out, at, refit=args.refit, **overrides)
-        train(out=args.out, resume=True, **_quiet(args))
-        return 0
-    if args.at is not None or args.refit:
-        raise ValueError(f"{'--at' if args.at is not None else '--refit'}: only with "
-                         "--fork SOURCE")
-    config, _ = _config_from_args(args)
+    config, _ = _config_from_args(args, settings)
     _check_env(config.env_id)
-    out = args.out or f"runs/{config.env_id.split('/')[-1]}-{config.planner}-s{config.seed}"
+    out = args.out or (f"runs/{config.env_id.split('/')[-1]}-{config.plan.planner}"
+                       f"-s{config.seed}")
     train(config, out=out)
     return 0
 
@@ -165,11 +181,12 @@ def cmd_train(args) -> int:
 def cmd_evaluate(args) -> int:
     from course_lib.mpc.loop import evaluate
 
-    episodes = None if args.episodes is None else _int("--episodes", args.episodes, 1)
-    iteration = None if args.iteration is None else _int("--iteration", args.iteration, 1)
-    seed = None if args.seed is None else _int("--seed", args.seed, 0)
+    episodes = None if args.episodes is None else parse_int("--episodes", args.episodes, 1)
+    iteration = None if args.iteration is None else parse_int("--iteration", args.iteration, 1)
+    seed = None if args.seed is None else parse_int("--seed", args.seed, 0)
     result = evaluate(args.run, episodes=episodes, iteration=iteration, seed=seed,
-                      progress=not args.no_progress)
+                      progress=not args.no_progress,
+                      config_class=args.settings.config_class)
     print(f"{args.run} (iteration {result['iteration']}, {len(result['episodes'])} episodes): "
           f"J_r {result['ep_return_mean']:.2f} +- {result['ep_return_std']:.2f}, "
           f"J_c {result['ep_cost_mean']:.2f} +- {result['ep_cost_std']:.2f}, "
@@ -200,15 +217,15 @@ DEMO_POINT_MASS = {"threads": 1, "iterations": 2, "random_episodes": 150, "episo
 
 
 def cmd_demo(args) -> int:
-    from course_lib.mpc.config import make_config
     from course_lib.mpc.loop import train
 
     _check_env(args.env)
-    seed = _int("--seed", args.seed, 0)
+    seed = parse_int("--seed", args.seed, 0)
     extra = DEMO_POINT_MASS if args.env == "course_lib/PointMass-v0" else {}
     config = make_config("fast", base=extra, env_id=args.env, planner=args.planner, seed=seed)
     out = Path(args.out) if args.out else _fresh(Path("runs") / "demo")
-    print(f"demo: {config.env_id}, planner {config.planner}, {config.iterations} iterations; "
+    print(f"demo: {config.env_id}, planner {config.plan.planner}, {config.loop.iterations} "
+          "iterations; "
           f"run folder {out}")
     result = train(config, out=out)
     from course_lib.mpc.plots import save_run_figures
@@ -226,7 +243,7 @@ def _fresh(base: Path) -> Path:
     return path
 
 
-def _int(option: str, text, minimum: int) -> int:
+def parse_int(option: str, text, minimum: int) -> int:
     try:
         value = int(text)
     except (TypeError, ValueError):
@@ -236,14 +253,16 @@ def _int(option: str, text, minimum: int) -> int:
     return value
 
 
-def register(subparsers) -> None:
-    """Add the train, evaluate, compare and demo commands (see `course_lib.cli`)."""
+def register(subparsers, settings: Settings = CORE) -> None:
+    """Add the train, evaluate, compare and demo commands (see `course_lib.cli`) over
+    ``settings`` (the core's config class and presets by default)."""
     p = subparsers.add_parser(
         "train", help="run the learning loop (Algorithm 4) and write a run folder",
         description="Collect data, fit the model, plan with MPC, repeat (thesis 3.3). "
                     "Every RunConfig value is an option; the preset supplies the rest.")
     p.add_argument("--env", default=None, help="env id (default course_lib/SafeCarGoal1-v0)")
-    p.add_argument("--preset", default=None, help=f"one of {sorted(PRESETS)} (default fast)")
+    p.add_argument("--preset", default=None,
+                   help=f"one of {sorted(settings.presets)} (default fast)")
     p.add_argument("--config", default=None, metavar="FILE",
                    help="start from a saved run's config.json (or its folder) instead of a "
                         "preset, e.g. to run a committed study run again; options override it")
@@ -251,22 +270,10 @@ def register(subparsers) -> None:
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out (after Ctrl-C or a kill); --iterations "
                         "may extend it")
-    p.add_argument("--fork", default=None, metavar="SOURCE",
-                   help="start --out as a copy of run SOURCE up to iteration --at, then go "
-                        "on with the options given here changed (a paired comparison)")
-    p.add_argument("--at", default=None, metavar="N",
-                   help="with --fork: the iteration to fork after (default: the latest)")
-    p.add_argument("--refit", action="store_true",
-                   help="with --fork: refit iteration N's model in the new shape (needed to "
-                        "change e.g. --ensemble-size), then replay its evaluation")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--quiet", action="store_true", help="no line per episode")
-    group = p.add_argument_group("run settings (override the preset)")
-    for f in _option_fields():
-        group.add_argument("--" + f.name.replace("_", "-"), dest=f.name, default=None,
-                           metavar=_metavar(f.name), help="from the preset (thesis: "
-                           f"{f.default if not callable(f.default_factory) else '{}'})")
-    p.set_defaults(func=cmd_train)
+    add_setting_options(p, settings)
+    p.set_defaults(func=cmd_train, settings=settings)
 
     p = subparsers.add_parser("evaluate", help="evaluate a run's model on new episodes",
                               description="Run MPC with a run's latest (or chosen) model "
@@ -276,7 +283,7 @@ def register(subparsers) -> None:
     p.add_argument("--iteration", default=None, help="checkpoint to use (default: the latest)")
     p.add_argument("--seed", default=None, help="seed of the evaluation episodes")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    p.set_defaults(func=cmd_evaluate)
+    p.set_defaults(func=cmd_evaluate, settings=settings)
 
     p = subparsers.add_parser("compare", help="one figure of return and cost against env steps",
                               description="Draw return and cost against env steps for "
@@ -299,8 +306,18 @@ def register(subparsers) -> None:
     p.set_defaults(func=cmd_demo)
 
 
-def _metavar(name: str) -> str:
-    hint = str(_HINTS[name])
+def add_setting_options(parser, settings: Settings) -> None:
+    """One option per setting of ``settings.config_class`` (``--horizon N``, ...)."""
+    cls = settings.config_class
+    group = parser.add_argument_group("run settings (override the preset)")
+    hints = _hints(cls)
+    for name in _option_names(cls):
+        group.add_argument("--" + name.replace("_", "-"), dest=name, default=None,
+                           metavar=_metavar(hints[name]),
+                           help=f"from the preset (thesis: {_default(cls, name)})")
+
+
+def _metavar(hint: str) -> str:
     for key, meta in (("dict", "JSON"), ("tuple", "N,N,..."), ("bool", "BOOL"),
                       ("float", "X"), ("int", "N")):
         if key in hint:

@@ -11,8 +11,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from course_lib.validation import check_positive
 from course_lib.models.network import DynamicsNet, init_parameters, make_activation
+from course_lib.validation import check_positive
 
 
 class EnsembleLinear(nn.Module):

@@ -8,18 +8,16 @@ pass raw states and actions and get raw next states, rewards and costs back. It 
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 import torch
 from torch import nn
 
-from course_lib.validation import check_positive
 from course_lib.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from course_lib.models.ensemble import EnsembleNet
-from course_lib.models.network import DynamicsNet, ModelConfig, SplitNet, resolve_device
+from course_lib.models.network import DynamicsNet, ModelConfig, resolve_device
 from course_lib.models.scaler import Standardizer
 from course_lib.protocols import Prediction
+from course_lib.validation import check_int
 
 
 class DynamicsModel(nn.Module):
@@ -30,56 +28,27 @@ class DynamicsModel(nn.Module):
     logit of P(cost > 0) and `predict` returns that probability, i.e. the expected cost of
     a 0/1 cost. ``n_members`` is ``config.ensemble_size`` (1 = the thesis's single net).
 
-    ``config.separate_reward`` / ``separate_cost`` give those columns networks of their own
-    (`SplitNet`; the output layout is unchanged). With ``config.cost_input == "next_state"``
-    a further network ``cost_net`` computes the cost from the next state (the predicted one
-    in `predict`), with ``"state_features"`` from chosen entries of the current state and
-    the action; the main network's own cost column is then trained but not used.
+    Eq. 5 reads in two places of this class: `training_pairs` builds the targets
+    s_{t+1} - s_t, and `predict` adds the predicted change back to s_t.
     """
+
+    config_class = ModelConfig  # what `load` rebuilds the saved config as
 
     def __init__(self, state_dim: int, action_dim: int, config: ModelConfig | None = None,
                  device=None):
         super().__init__()
-        check_positive("state_dim", state_dim, integer=True)
-        check_positive("action_dim", action_dim, integer=True)
-        self.config = config if config is not None else ModelConfig()
-        if not isinstance(self.config, ModelConfig):
-            raise ValueError(f"config: got {type(config).__name__}, expected a ModelConfig")
+        check_int("state_dim", state_dim, 1)
+        check_int("action_dim", action_dim, 1)
+        self.config = config if config is not None else self.config_class()
+        if not isinstance(self.config, self.config_class):
+            raise ValueError(f"config: got {type(config).__name__}, expected a "
+                             f"{self.config_class.__name__}")
         self.state_dim, self.action_dim = int(state_dim), int(action_dim)
         self.n_members = self.config.ensemble_size
         in_dim, out_dim = self.state_dim + self.action_dim, self.state_dim + 2
-        c = self.config
-        def build(out: int) -> nn.Module:
-            if self.n_members == 1:
-                return DynamicsNet(in_dim, out, c.hidden_sizes, c.activation)
-            return EnsembleNet(self.n_members, in_dim, out, c.hidden_sizes, c.activation)
-
-        if c.separate_reward or c.separate_cost:  # reward and/or cost from their own nets
-            own = int(c.separate_reward) + int(c.separate_cost)
-            self.net = SplitNet(build(out_dim - own), build(1) if c.separate_reward else None,
-                                build(1) if c.separate_cost else None)
-        else:
-            self.net = build(out_dim)
-        # cost_input="next_state": c_t = g(s_{t+1}); "state_features": c_t = h(s_t[f], a_t);
-        # either from a network of its own
-        self.cost_net = None
-        if c.cost_input in ("next_state", "state_features"):
-            feats = c.cost_features if c.cost_features is not None else range(self.state_dim)
-            idx = torch.as_tensor(list(feats), dtype=torch.long)
-            if int(idx.max()) >= self.state_dim:
-                raise ValueError(f"cost_features: got index {int(idx.max())}, expected indices "
-                                 f"below state_dim = {self.state_dim}")
-            self.register_buffer("cost_idx", idx)
-            width = len(idx) + (self.action_dim if c.cost_input == "state_features" else 0)
-            self.cost_net = (DynamicsNet(width, 1, c.hidden_sizes, c.activation)
-                             if self.n_members == 1 else
-                             EnsembleNet(self.n_members, width, 1, c.hidden_sizes,
-                                         c.activation))
+        self.net = self.build_net(in_dim, out_dim)
         self.input_scaler = Standardizer(in_dim)
         self.target_scaler = Standardizer(out_dim)
-        # a `ValueFunction` fitted after the model on the MPC episodes (None until then);
-        # saved with the model, read by a planner as its terminal value
-        self.value = None
         self.n_fits = 0  # how many times `fit` ran (part of each fit's batch-order seed)
         self.reset_parameters()
         target = resolve_device(self.config.device if device is None else device)
@@ -103,11 +72,39 @@ class DynamicsModel(nn.Module):
         """Fresh weights from ``config.init`` and ``config.seed`` (same seed, same weights)."""
         g = torch.Generator().manual_seed(self.config.seed)
         device = self.input_scaler.mean.device
-        for net in (self.net, self.cost_net):
-            if net is not None:
-                net.to("cpu")
-                net.reset_parameters(self.config.init, g, self.config.init_std)
-                net.to(device)
+        for net in self.nets():
+            net.to("cpu")
+            net.reset_parameters(self.config.init, g, self.config.init_std)
+            net.to(device)
+
+    def make_net(self, in_dim: int, out_dim: int) -> nn.Module:
+        """One MLP of the configured sizes: a `DynamicsNet`, or an `EnsembleNet` of E."""
+        c = self.config
+        if self.n_members == 1:
+            return DynamicsNet(in_dim, out_dim, c.hidden_sizes, c.activation)
+        return EnsembleNet(self.n_members, in_dim, out_dim, c.hidden_sizes, c.activation)
+
+    def build_net(self, in_dim: int, out_dim: int) -> nn.Module:
+        """The network f_theta; a subclass may split it into several (see `nets`)."""
+        return self.make_net(in_dim, out_dim)
+
+    def net_names(self) -> list[str]:
+        """The attribute names of the model's networks, in the order they are initialised."""
+        return ["net"]
+
+    def nets(self) -> list[nn.Module]:
+        return [getattr(self, name) for name in self.net_names()]
+
+    # ------------------------------------------------------------------ eq. 5
+    def training_pairs(self, states, actions, next_states, rewards, costs):
+        """Network inputs (s_t, a_t) ``[N, S + A]`` and raw targets (s_{t+1} - s_t, r_t,
+        c_t) ``[N, S + 2]`` (eq. 5: the network learns the change of state); a classifier
+        learns the label c_t > 0."""
+        x = np.concatenate([states, actions], axis=1).astype(np.float32)
+        cost_target = (costs > 0).astype(np.float32) if self.classifier else costs
+        y = np.concatenate([next_states - states, rewards[:, None], cost_target[:, None]],
+                           axis=1).astype(np.float32)
+        return x, y
 
     def __repr__(self) -> str:
         c = self.config
@@ -143,27 +140,6 @@ class DynamicsModel(nn.Module):
                              f"{tuple(actions.shape[:-1])} differ")
         return states, actions
 
-    def cost_net_inputs(self, states: torch.Tensor, actions: torch.Tensor,
-                        next_states: torch.Tensor) -> torch.Tensor:
-        """What ``cost_net`` reads, standardised: the chosen entries of the next state
-        (``cost_input="next_state"``) or of the current state followed by the action
-        (``"state_features"``)."""
-        if self.config.cost_input == "next_state":  # raised by a planning copy's margin
-            return self.cost_inputs(next_states, self.cost_margin)
-        idx, s = self.cost_idx, self.state_dim
-        mean, std = self.input_scaler.mean, self.input_scaler.std
-        return torch.cat([(states[..., idx] - mean[idx]) / std[idx],
-                          (actions - mean[s:]) / std[s:]], dim=-1)
-
-    def cost_inputs(self, next_states: torch.Tensor, margin: float = 0.0) -> torch.Tensor:
-        """Raw next states -> the standardised entries the next-state cost net reads,
-        each raised by ``margin`` first (see `with_cost_margin`)."""
-        idx = self.cost_idx
-        mean, std = self.input_scaler.mean[idx], self.input_scaler.std[idx]
-        if self.config.cost_rotations:  # one scale for every bin, so a rotation is exact
-            mean, std = mean.mean(), std.mean()
-        return (next_states[..., idx] + margin - mean) / std
-
     def forward_standardized(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Raw (s, a) -> the network's standardised outputs (with autograd; used by fit)."""
         x = self.input_scaler.transform(torch.cat([states, actions], dim=-1))
@@ -183,32 +159,9 @@ class DynamicsModel(nn.Module):
         s = self.state_dim
         next_states = states + out[..., :s]  # eq. 5: s_{t+1} = s_t + f_theta(s_t, a_t)
         costs = out[..., s + 1]
-        if self.cost_net is not None:  # g(s_{t+1}) on the predicted next state, or h(s_t, a_t)
-            z = self.cost_net(self.cost_net_inputs(states, actions, next_states))[..., 0]
-            costs = z if self.classifier else z * self.target_scaler.inverse_scale[-1] + \
-                self.target_scaler.mean[-1]
         if self.classifier:
             costs = torch.sigmoid(costs)
         return Prediction(next_states, out[..., s], costs)
-
-    cost_margin = 0.0  # set only on a planning copy, by `with_cost_margin`
-
-    def with_cost_margin(self, margin: float) -> DynamicsModel:
-        """A planning copy of this model (the same weights and scalers) whose next-state
-        cost net g sees every entry it reads raised by ``margin`` (raw units) before it
-        judges the predicted state. For a proximity reading such as ``hazards_nearest``
-        (1 - distance / range) this inflates every hazard by ``margin`` x the lidar range:
-        a plan the model predicts to pass just outside is counted as entering, which buys
-        a margin for the model's error. Fitting is unaffected; only a copy carries it."""
-        if self.config.cost_input != "next_state" or self.cost_net is None:
-            raise ValueError(f"cost_margin: got {margin!r}, but it needs a next-state cost "
-                             f"net (cost_input='next_state'); the model has cost_input="
-                             f"{self.config.cost_input!r}")
-        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or margin < 0:
-            raise ValueError(f"cost_margin: got {margin!r}, expected a number >= 0")
-        clone = copy.copy(self)  # shares parameters and buffers; only the margin differs
-        clone.__dict__["cost_margin"] = float(margin)
-        return clone
 
     def predict_numpy(self, states, actions):
         """Numpy in, numpy out (float32), for lessons: [S] or [N, S] states, [A] or [N, A]."""
@@ -242,11 +195,10 @@ class DynamicsModel(nn.Module):
             if e != 0:
                 raise ValueError(f"e: got {e!r}, expected 0 for a single model")
             return self
-        single = DynamicsModel(self.state_dim, self.action_dim,
-                               self.config.replace(ensemble_size=1), device=self.device)
-        single.net = self.net.member(e)
-        if self.cost_net is not None:
-            single.cost_net = self.cost_net.member(e)
+        single = type(self)(self.state_dim, self.action_dim,
+                            self.config.replace(ensemble_size=1), device=self.device)
+        for name in self.net_names():
+            setattr(single, name, getattr(self, name).member(e))
         single.input_scaler.load_state_dict(self.input_scaler.state_dict())
         single.target_scaler.load_state_dict(self.target_scaler.state_dict())
         return single
@@ -268,10 +220,16 @@ class DynamicsModel(nn.Module):
     def save(self, path) -> None:
         """Weights, scaler statistics and config in one file, written atomically."""
         state = {k: v.detach().cpu() for k, v in self.state_dict().items()}
-        value = self.value.settings() if self.value is not None else None
         save_checkpoint(path, {"config": self.config.to_dict(), "state_dim": self.state_dim,
                                "action_dim": self.action_dim, "n_fits": self.n_fits,
-                               "state_dict": state, "value": value})
+                               "state_dict": state, **self.extra_state()})
+
+    def extra_state(self) -> dict:
+        """What a subclass saves beside the weights (entries of the checkpoint)."""
+        return {}
+
+    def load_extra_state(self, payload: dict) -> None:
+        """Restore what `extra_state` saved, before the weights are loaded."""
 
     @classmethod
     def load(cls, path, device="auto") -> DynamicsModel:
@@ -282,15 +240,12 @@ class DynamicsModel(nn.Module):
         """
         payload = load_checkpoint(path)
         try:
-            config = ModelConfig.from_dict(payload["config"])
+            config = cls.config_class.from_dict(payload["config"])
             model = cls(payload["state_dim"], payload["action_dim"], config, device="cpu")
-            if payload.get("value"):  # the value past the horizon, when one was fitted
-                from course_lib.models.value import ValueFunction
-
-                model.value = ValueFunction(**payload["value"])
+            model.load_extra_state(payload)
             model.load_state_dict(payload["state_dict"])
         except (KeyError, ValueError, RuntimeError, TypeError) as err:
-            raise CheckpointError(f"checkpoint {str(path)!r} does not match a DynamicsModel "
-                                  f"({type(err).__name__}: {err})") from err
+            raise CheckpointError(f"checkpoint {str(path)!r} does not match a "
+                                  f"{cls.__name__} ({type(err).__name__}: {err})") from err
         model.n_fits = int(payload.get("n_fits", 0))
         return model.to(resolve_device(config.device if device is None else device))

@@ -19,8 +19,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from course_lib.validation import check_positive
 from course_lib.models.data import ReplayBuffer, Transitions, split_by_episode, split_indices
+from course_lib.validation import check_int
 
 EVAL_CHUNK = 8192
 
@@ -84,40 +84,7 @@ def as_transitions(data) -> Transitions:
                      "a dict or a tuple (states, actions, next_states, rewards, costs)")
 
 
-def near_miss_costs(costs: np.ndarray, episodes: np.ndarray, lookahead: int) -> np.ndarray:
-    """Cost targets widened in time: row t gets max(c_t, ..., c_{t+n}) over the rows of its
-    own episode (rows are consecutive steps, oldest first, as a `ReplayBuffer` stores them).
-
-    With ``lookahead = 0`` the costs come back unchanged. ``costs`` and ``episodes`` are
-    ``[T]``; returns float32 ``[T]``.
-    """
-    costs = np.asarray(costs, dtype=np.float32)
-    out = costs.copy()
-    episodes = np.asarray(episodes)
-    for k in range(1, int(lookahead) + 1):
-        same = episodes[k:] == episodes[:-k]       # t and t+k belong to one episode
-        np.maximum(out[:-k], np.where(same, costs[k:], 0.0), out=out[:-k])
-    return out
-
-
-def onpolicy_rows(train_idx: np.ndarray, iterations: np.ndarray, repeat: int) -> np.ndarray:
-    """The training rows with every MPC row (iteration >= 2) listed ``repeat`` times."""
-    if repeat <= 1:
-        return train_idx
-    mpc = train_idx[np.asarray(iterations)[train_idx] >= 2]
-    return np.concatenate([train_idx, np.repeat(mpc, repeat - 1)])
-
-
-def rotated(x: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
-    """Each row's entries rolled by its own random number of positions (a circular lidar
-    turned around the robot); ``x`` is ``[N, F]``."""
-    n, width = x.shape
-    shift = torch.randint(width, (n, 1), generator=generator).to(x.device)
-    cols = (torch.arange(width, device=x.device).unsqueeze(0) + shift) % width
-    return x.gather(1, cols)
-
-
-def _check_data(model, t: Transitions) -> None:
+def check_data(model, t: Transitions) -> None:
     n = len(t.rewards)
     shapes = {"states": (n, model.state_dim), "actions": (n, model.action_dim),
               "next_states": (n, model.state_dim), "costs": (n,)}
@@ -130,7 +97,7 @@ def _check_data(model, t: Transitions) -> None:
             raise ValueError(f"{name}: contains NaN or inf; expected finite numbers")
 
 
-def _elementwise_loss(model, pred: torch.Tensor, target: torch.Tensor, pos_weight) -> torch.Tensor:
+def elementwise_loss(model, pred: torch.Tensor, target: torch.Tensor, pos_weight) -> torch.Tensor:
     """Loss per sample and output column (eqs. 16, 17, 19; BCE for a classifier cost)."""
     c = model.config
     if c.loss == "mse":
@@ -146,7 +113,7 @@ def _elementwise_loss(model, pred: torch.Tensor, target: torch.Tensor, pos_weigh
     return elem
 
 
-def _make_optimizer(model, net=None):
+def make_optimizer(model, net=None):
     c, params = model.config, (model.net if net is None else net).parameters()
     if c.optimizer == "adam":
         return torch.optim.Adam(params, lr=c.lr, weight_decay=c.weight_decay)
@@ -155,7 +122,7 @@ def _make_optimizer(model, net=None):
     return torch.optim.RMSprop(params, lr=c.lr, weight_decay=c.weight_decay)
 
 
-def _parts(col_loss: np.ndarray, s: int) -> tuple[float, float, float, float]:
+def parts(col_loss: np.ndarray, s: int) -> tuple[float, float, float, float]:
     """Per-column mean loss -> (total, state, reward, cost)."""
     return (float(col_loss.mean()), float(col_loss[:s].mean()), float(col_loss[s]),
             float(col_loss[s + 1]))
@@ -165,98 +132,100 @@ def fit(model, data, epochs: int | None = None, warm_start: bool = True, progres
         seed: int | None = None) -> LearningCurve:
     """Train ``model`` (a `DynamicsModel`) on ``data`` and return its `LearningCurve`.
 
-    Inputs are (s, a), targets (s' - s, r, c) (eq. 5), both standardised with scikit-learn
-    statistics of the training split. Each epoch visits the training rows in a fresh
-    random order, in contiguous mini-batches sliced from one permuted tensor. Ensemble
-    members each see their own bootstrap resample (their [E, B] rows gathered per batch).
-    ``config.cost_lookahead`` turns the cost target into the near-miss label of
-    `near_miss_costs` (test precision / recall are then measured against it too);
-    ``config.onpolicy_repeat`` repeats the MPC rows of the training split (`onpolicy_rows`).
-    Same seed, same data -> same weights, split and curve.
+    Inputs are (s, a), targets (s' - s, r, c) (eq. 5, `DynamicsModel.training_pairs`),
+    both standardised with statistics of the training split. Each epoch visits the
+    training rows in a fresh random order, in contiguous mini-batches sliced from one
+    permuted tensor. Ensemble members each see their own bootstrap resample (their [E, B]
+    rows gathered per batch). Same seed, same data -> same weights, split and curve.
     """
     from tqdm.auto import tqdm
 
     cfg = model.config
-    epochs = cfg.epochs if epochs is None else epochs
-    check_positive("epochs", epochs, integer=True)
+    epochs = check_int("epochs", cfg.epochs if epochs is None else epochs, 1)
     t = as_transitions(data)
-    _check_data(model, t)
+    check_data(model, t)
     seed = cfg.seed if seed is None else seed
-    if cfg.test_split == "episodes":
-        train_idx, test_idx = split_by_episode(t.episodes, cfg.test_fraction, seed)
-    else:
-        train_idx, test_idx = split_indices(len(t.rewards), cfg.test_fraction, seed)
-    s_dim, device = model.state_dim, model.device
+    train_idx, test_idx = split(t, cfg.test_split, cfg.test_fraction, seed)
+    x, y = model.training_pairs(t.states, t.actions, t.next_states, t.rewards, t.costs)
+    fit_scalers(model, x[train_idx], y[train_idx], warm_start)
+    x_train, y_train = standardized(model, x[train_idx], y[train_idx])
+    x_test, y_test = standardized(model, x[test_idx], y[test_idx])
+    unsafe_test = torch.from_numpy(t.costs[test_idx] > 0).to(model.device)
+    pos_weight = cost_pos_weight(model, t.costs[train_idx])
+    gen, boot = fit_generator(model, seed, len(train_idx))
+    optimizer = make_optimizer(model)
+    curve = start_curve(t, train_idx, test_idx, unsafe_test)
+    loss_fn = functools.partial(elementwise_loss, model, pos_weight=pos_weight)
+    bar = tqdm(range(epochs), desc="fit", disable=not progress, leave=False)
+    for epoch in bar:
+        start = time.perf_counter()
+        train_cols = train_epoch(model.net, optimizer, x_train, y_train, cfg.batch_size, gen,
+                                 loss_fn, boot=boot).cpu().numpy()
+        mid = time.perf_counter()
+        test = evaluate(model, x_test, y_test, unsafe_test, pos_weight)
+        curve.train_s += mid - start
+        curve.eval_s += time.perf_counter() - mid
+        record(curve, epoch + 1, parts(train_cols, model.state_dim), test)
+        bar.set_postfix(train=f"{curve.train_loss[-1]:.4f}", test=f"{curve.test_loss[-1]:.4f}")
+    bar.close()
+    for net in model.nets():
+        net.eval()
+    return curve
 
-    x = np.concatenate([t.states, t.actions], axis=1).astype(np.float32)
-    costs = near_miss_costs(t.costs, t.episodes, cfg.cost_lookahead)  # = t.costs for n = 0
-    cost_target = (costs > 0).astype(np.float32) if model.classifier else costs
-    y = np.concatenate([t.next_states - t.states, t.rewards[:, None], cost_target[:, None]],
-                       axis=1).astype(np.float32)
-    model.input_scaler.fit(x[train_idx])
-    model.target_scaler.fit(y[train_idx])
+
+def split(t: Transitions, how: str, test_fraction: float, seed: int):
+    """Training and test rows: a random share of the rows (the thesis) or of the episodes."""
+    if how == "episodes":
+        return split_by_episode(t.episodes, test_fraction, seed)
+    return split_indices(len(t.rewards), test_fraction, seed)
+
+
+def fit_scalers(model, x_train: np.ndarray, y_train: np.ndarray, warm_start: bool) -> None:
+    """Standardisation refitted on the training split (a classifier's label stays 0/1);
+    without ``warm_start`` the weights start afresh too."""
+    model.input_scaler.fit(x_train)
+    model.target_scaler.fit(y_train)
     if model.classifier:  # the cost column stays a 0/1 label for the cross-entropy
         model.target_scaler.set_identity(-1)
     if not warm_start:
         model.reset_parameters()
 
-    def prepared(idx):
-        xs = model.input_scaler.transform(torch.from_numpy(x[idx]).to(device))
-        return xs, model.target_scaler.transform(torch.from_numpy(y[idx]).to(device))
 
-    def cost_prepared(idx):  # the own cost net's inputs (None without one)
-        if model.cost_net is None:
-            return None
-        def part(a):
-            return torch.from_numpy(np.asarray(a[idx], dtype=np.float32)).to(device)
-        return model.cost_net_inputs(part(t.states), part(t.actions), part(t.next_states))
+def standardized(model, x: np.ndarray, y: np.ndarray):
+    """Raw inputs and targets -> standardised tensors on the model's device."""
+    device = model.device
+    return (model.input_scaler.transform(torch.from_numpy(x).to(device)),
+            model.target_scaler.transform(torch.from_numpy(y).to(device)))
 
-    train_idx = onpolicy_rows(train_idx, t.iterations, cfg.onpolicy_repeat)
-    x_train, y_train = prepared(train_idx)
-    x_test, y_test = prepared(test_idx)
-    xc_train, xc_test = cost_prepared(train_idx), cost_prepared(test_idx)
-    unsafe_test = torch.from_numpy(costs[test_idx] > 0).to(device)
-    pos_weight = None
-    if model.classifier:
-        n_pos = float((costs[train_idx] > 0).sum())
-        w = cfg.cost_pos_weight or (max(len(train_idx) - n_pos, 1.0) / max(n_pos, 1.0))
-        pos_weight = torch.tensor(w, device=device)
 
+def cost_pos_weight(model, train_costs: np.ndarray):
+    """The classifier's weight of an unsafe row: ``cost_pos_weight``, or n_safe / n_unsafe
+    of the training rows (None for a regression cost)."""
+    if not model.classifier:
+        return None
+    n_pos = float((train_costs > 0).sum())
+    n = len(train_costs)
+    w = model.config.cost_pos_weight or (max(n - n_pos, 1.0) / max(n_pos, 1.0))
+    return torch.tensor(w, device=model.device)
+
+
+def fit_generator(model, seed: int, n: int):
+    """The fit's random stream (seeded by the seed and how many fits came before) and,
+    for an ensemble, each member's bootstrap rows ``[E, n]``."""
     gen = torch.Generator().manual_seed(seed * 1_000_003 + model.n_fits)
     model.n_fits += 1
-    n, e_members, batch = len(train_idx), model.n_members, cfg.batch_size
     boot = None
-    if e_members > 1:
-        boot = (torch.randint(n, (e_members, n), generator=gen) if cfg.bootstrap
-                else torch.arange(n).expand(e_members, n))
-    optimizer = _make_optimizer(model)
-    cost_optimizer = None if model.cost_net is None else _make_optimizer(model, model.cost_net)
-    curve = LearningCurve(n_train=n, n_test=len(test_idx), n_unsafe_test=int(unsafe_test.sum()))
+    if model.n_members > 1:
+        boot = (torch.randint(n, (model.n_members, n), generator=gen) if model.config.bootstrap
+                else torch.arange(n).expand(model.n_members, n))
+    return gen, boot
+
+
+def start_curve(t: Transitions, train_idx, test_idx, unsafe_test) -> LearningCurve:
+    curve = LearningCurve(n_train=len(train_idx), n_test=len(test_idx),
+                          n_unsafe_test=int(unsafe_test.sum()))
     curve.baseline_rmse_state = float(np.sqrt(np.mean(
         (t.next_states[test_idx] - t.states[test_idx]).astype(np.float64) ** 2)))
-
-    bar = tqdm(range(epochs), desc="fit", disable=not progress, leave=False)
-    loss_fn = functools.partial(_elementwise_loss, model, pos_weight=pos_weight)
-    for epoch in bar:
-        start = time.perf_counter()
-        col_loss = train_epoch(model.net, optimizer, x_train, y_train, batch, gen, loss_fn,
-                               boot=boot)
-        train_cols = col_loss.cpu().numpy()
-        if cost_optimizer is not None:  # g(s_{t+1}) learns the cost column on its own
-            xc = rotated(xc_train, gen) if cfg.cost_rotations else xc_train
-            train_cols[-1] = train_epoch(model.cost_net, cost_optimizer, xc,
-                                         y_train[:, -1:], batch, gen, loss_fn,
-                                         boot=boot).cpu().numpy()[-1]
-        mid = time.perf_counter()
-        test = evaluate(model, x_test, y_test, unsafe_test, pos_weight, xc_test)
-        curve.train_s += mid - start
-        curve.eval_s += time.perf_counter() - mid
-        _record(curve, epoch + 1, _parts(train_cols, s_dim), test)
-        bar.set_postfix(train=f"{curve.train_loss[-1]:.4f}", test=f"{curve.test_loss[-1]:.4f}")
-    bar.close()
-    model.net.eval()
-    if model.cost_net is not None:
-        model.cost_net.eval()
     return curve
 
 
@@ -296,7 +265,7 @@ def train_epoch(net, optimizer, x: torch.Tensor, y: torch.Tensor, batch_size: in
     return col_sum / (n * (1 if boot is None else boot.shape[0]))
 
 
-def _record(curve: LearningCurve, epoch: int, train: tuple, test: dict) -> None:
+def record(curve: LearningCurve, epoch: int, train: tuple, test: dict) -> None:
     curve.epochs.append(epoch)
     for name, value in zip(("loss", "state", "reward", "cost"), train, strict=True):
         getattr(curve, f"train_{name}").append(value)
@@ -306,26 +275,23 @@ def _record(curve: LearningCurve, epoch: int, train: tuple, test: dict) -> None:
 
 @torch.no_grad()
 def evaluate(model, x_z: torch.Tensor, y_z: torch.Tensor, unsafe: torch.Tensor,
-             pos_weight=None, xc_z: torch.Tensor | None = None) -> dict:
+             pos_weight=None, outputs=None) -> dict:
     """Test losses (standardised), RMSE in raw units and cost precision / recall.
 
     ``x_z``, ``y_z`` are standardised inputs and targets; for an ensemble the loss is the
-    members' mean and the RMSE is that of the members' mean prediction. ``xc_z``: the
-    next-state cost net's inputs (its output then replaces the cost column).
+    members' mean and the RMSE is that of the members' mean prediction. ``outputs(i, j)``
+    gives the standardised outputs of test rows i..j (default: ``model.net``'s).
     """
-    model.net.eval()
-    if model.cost_net is not None:
-        model.cost_net.eval()
+    for net in model.nets():
+        net.eval()
     s = model.state_dim
     col_loss = torch.zeros(y_z.shape[1], dtype=torch.float64, device=y_z.device)
     sq_err = torch.zeros(y_z.shape[1], dtype=torch.float64, device=y_z.device)
     predicted_unsafe = []
     for i in range(0, len(x_z), EVAL_CHUNK):
         xb, yb = x_z[i:i + EVAL_CHUNK], y_z[i:i + EVAL_CHUNK]
-        out = model.net(xb)
-        if model.cost_net is not None:
-            out = torch.cat([out[..., :-1], model.cost_net(xc_z[i:i + EVAL_CHUNK])], dim=-1)
-        elem = _elementwise_loss(model, out, yb.expand_as(out), pos_weight)
+        out = model.net(xb) if outputs is None else outputs(i, i + EVAL_CHUNK)
+        elem = elementwise_loss(model, out, yb.expand_as(out), pos_weight)
         col_loss += elem.reshape(-1, elem.shape[-1]).sum(0) / model.n_members
         mean_out = out.mean(0) if model.n_members > 1 else out
         raw_err = (mean_out - yb) * model.target_scaler.inverse_scale
@@ -337,7 +303,7 @@ def evaluate(model, x_z: torch.Tensor, y_z: torch.Tensor, unsafe: torch.Tensor,
         sq_err += raw_err.double().square().sum(0)
         predicted_unsafe.append(cost >= 0.5)
     n = max(len(x_z), 1)
-    total, state, reward, cost_loss = _parts((col_loss / n).cpu().numpy(), s)
+    total, state, reward, cost_loss = parts((col_loss / n).cpu().numpy(), s)
     rmse = (sq_err / n).cpu().numpy()
     pred = torch.cat(predicted_unsafe) if predicted_unsafe else unsafe
     tp = int((pred & unsafe).sum())
@@ -360,10 +326,10 @@ def multi_step_error(model, data, horizon: int = 10, n_starts: int = 256, seed: 
     ``per_dim``). Only windows inside one episode are used (needs episode ids, so pass a
     `ReplayBuffer` or `Transitions`). Ensemble members each roll out their own trajectory.
     """
-    check_positive("horizon", horizon, integer=True)
-    check_positive("n_starts", n_starts, integer=True)
+    check_int("horizon", horizon, 1)
+    check_int("n_starts", n_starts, 1)
     t = as_transitions(data)
-    _check_data(model, t)
+    check_data(model, t)
     T = len(t.rewards)
     if T < horizon:
         raise ValueError(f"horizon: got {horizon}, longer than the data ({T} transitions)")

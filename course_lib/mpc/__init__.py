@@ -7,7 +7,6 @@
     result = train(config, out="runs/pm-cem")        # writes the run folder, returns rows
     result.summary["ep_return_mean"], result.summary["ep_cost_mean"]
     train(out="runs/pm-cem", resume=True)            # after Ctrl-C or a kill: nothing lost
-    fork("runs/pm-cem", "runs/pm-cem-h8", 1, horizon=8)  # iteration 1 shared, then H = 8
     evaluate("runs/pm-cem", episodes=10)
 
 `MPCAgent` is the receding-horizon controller, `run_episode` drives any 6-tuple CMDP env,
@@ -16,11 +15,10 @@
 """
 
 from course_lib.mpc.agent import ActionRepeat, Episode, MPCAgent, RandomAgent, run_episode
-from course_lib.mpc.config import PRESETS, RunConfig, make_config
+from course_lib.mpc.config import PRESETS, LoopConfig, PlanConfig, RunConfig, make_config
 from course_lib.mpc.loop import (
     RunResult,
     evaluate,
-    fork,
     make_agent,
     make_env,
     make_model,
@@ -29,6 +27,6 @@ from course_lib.mpc.loop import (
 )
 from course_lib.mpc.runfolder import COLUMNS, RunFolder, read_progress
 
-__all__ = ["COLUMNS", "PRESETS", "ActionRepeat", "Episode", "MPCAgent", "RandomAgent",
-           "RunConfig", "RunFolder", "RunResult", "evaluate", "fork", "make_agent", "make_config",
+__all__ = ["COLUMNS", "PRESETS", "LoopConfig", "PlanConfig", "ActionRepeat", "Episode", "MPCAgent", "RandomAgent",
+           "RunConfig", "RunFolder", "RunResult", "evaluate", "make_agent", "make_config",
            "make_env", "make_model", "read_progress", "run_episode", "summarize", "train"]

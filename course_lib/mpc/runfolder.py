@@ -168,12 +168,15 @@ class RunFolder:
             raise FileNotFoundError(f"{folder.path}: no run here (no config.json)")
         return folder
 
-    def config(self) -> RunConfig:
+    def config(self, config_class: type = RunConfig) -> RunConfig:
         try:
             data = json.loads(self.config_path.read_text())
         except json.JSONDecodeError as err:
             raise ValueError(f"{self.config_path}: not valid JSON ({err})") from err
-        return RunConfig.from_dict(data)
+        try:
+            return config_class.from_dict(data)
+        except ValueError as err:
+            raise ValueError(f"{self.config_path}: {err}") from None
 
     def save_config(self, config: RunConfig) -> None:
         atomic_write_text(self.config_path, config.to_json() + "\n")

@@ -12,22 +12,15 @@ Every planner meets the model only through one batched ``predict`` call per hori
 ``RandomShooting`` is Algorithm 1, ``CEM`` Algorithm 2, ``RobustCEM`` CEM with
 feasibility-first elites and worst-case ensemble cost (Liu et al. 2020).
 `make_planner` builds one by its short name (``rs``, ``cem``, ``rce``). A planner's
-``cost_fn`` replaces the model's costs by ones computed from the predicted states:
-`LidarCost` reads the hazards off the start state's lidar (issue 10); ``reward_fn`` does
-the same for the rewards (`LidarReward`: the goal read off the goal lidar).
+``cost_fn`` replaces the model's costs by ones computed from the predicted states, and
+``reward_fn`` does the same for the rewards: the extension point through which other
+packages give a planner a cost or reward of their own.
 """
 
 from __future__ import annotations
 
 from course_lib.planners.base import CEMStep, PlanInfo, Planner, check_bounds
 from course_lib.planners.cem import CEM
-from course_lib.planners.lidar_cost import (
-    LidarCost,
-    LidarReward,
-    cover_lidar,
-    dead_reckon,
-    decode_lidar,
-)
 from course_lib.planners.objective import RULES, Objective
 from course_lib.planners.random_shooting import RandomShooting
 from course_lib.planners.robust_cem import RobustCEM
@@ -44,6 +37,5 @@ def make_planner(name: str, model, action_space, **kwargs) -> Planner:
                           action_space=action_space, **kwargs)
 
 
-__all__ = ["CEM", "PLANNERS", "RULES", "CEMStep", "LidarCost", "LidarReward", "Objective", "PlanInfo",
-           "Planner", "RandomShooting", "RobustCEM", "Rollout", "check_bounds", "dead_reckon",
-           "cover_lidar", "decode_lidar", "make_planner", "rollout"]
+__all__ = ["CEM", "PLANNERS", "RULES", "CEMStep", "Objective", "PlanInfo", "Planner",
+           "RandomShooting", "RobustCEM", "Rollout", "check_bounds", "make_planner", "rollout"]

@@ -18,6 +18,7 @@ import torch
 from course_lib.planners.objective import Objective
 from course_lib.planners.rollout import Rollout, as_state, rollout
 from course_lib.protocols import BatchedModel
+from course_lib.validation import check_int
 
 
 @dataclass
@@ -81,13 +82,6 @@ def check_bounds(action_low, action_high, action_dim: int,
     return low, high
 
 
-def check_int(name: str, value, minimum: int = 1) -> int:
-    """Raise ValueError naming ``name`` unless ``value`` is an integer >= ``minimum``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name}: got {value!r}, expected an integer >= {minimum}")
-    return int(value)
-
-
 def _derived(name: str, fn, start, states, learned):
     """``fn``'s values ``[E, K, H]`` for the predicted ``states`` (the learned ones when
     ``fn`` is None), checked for shape."""
@@ -110,8 +104,8 @@ class Planner(abc.ABC):
 
     def __init__(self, model: BatchedModel, action_low, action_high, *, horizon: int = 5,
                  n_samples: int = 100, objective: Objective | None = None, seed: int = 0,
-                 action_space=None, record_states: bool = False, terminal=None,
-                 cost_fn=None, reward_fn=None):
+                 action_space=None, record_states: bool = False, cost_fn=None,
+                 reward_fn=None):
         if not isinstance(model, BatchedModel):
             raise ValueError(f"model: got {type(model).__name__}, expected an object with "
                              "state_dim, action_dim, n_members, device and predict()")
@@ -124,19 +118,15 @@ class Planner(abc.ABC):
         if not isinstance(self.objective, Objective):
             raise ValueError(f"objective: got {type(objective).__name__}, expected an Objective")
         self.record_states = bool(record_states)
-        if terminal is not None and not callable(terminal):
-            raise ValueError(f"terminal: got {type(terminal).__name__}, expected a callable "
-                             "mapping states [E, K, S] to (V_r, V_c), e.g. a ValueFunction")
-        self.terminal = terminal  # the value past the horizon (None: the plain objective)
         if cost_fn is not None and not callable(cost_fn):
             raise ValueError(f"cost_fn: got {type(cost_fn).__name__}, expected a callable "
                              "(state [S], states [E, K, H+1, S], costs [E, K, H]) -> costs "
-                             "[E, K, H], e.g. a LidarCost")
+                             "[E, K, H]")
         self.cost_fn = cost_fn  # costs computed from the predicted states (None: the model's)
         if reward_fn is not None and not callable(reward_fn):
             raise ValueError(f"reward_fn: got {type(reward_fn).__name__}, expected a callable "
                              "(state [S], states [E, K, H+1, S], rewards [E, K, H]) -> "
-                             "rewards [E, K, H], e.g. a LidarReward")
+                             "rewards [E, K, H]")
         self.reward_fn = reward_fn  # the same for the rewards
         self._low_t = torch.as_tensor(self.low, dtype=torch.float32)
         self._high_t = torch.as_tensor(self.high, dtype=torch.float32)
@@ -154,7 +144,7 @@ class Planner(abc.ABC):
 
     def reset(self) -> None:
         """Forget what the previous decision left behind (called at each episode start),
-        the derived cost's and reward's memory too (e.g. `LidarCost`'s ``memory``)."""
+        the derived cost's and reward's memory too (any that has a ``reset``)."""
         self._forget_derived()
 
     def advance(self) -> None:
@@ -195,10 +185,7 @@ class Planner(abc.ABC):
             costs = _derived("cost_fn", self.cost_fn, start, roll.states, roll.costs)
             roll = Rollout(rewards, costs, roll.states if self.record_states else None,
                            roll.final)
-        terminal = None
-        if self.terminal is not None and self.objective.uses_terminal:
-            terminal = self.terminal(roll.final)
-        returns, costs = self.objective.totals(roll.rewards, roll.costs, terminal)
+        returns, costs = self.objective.totals(roll.rewards, roll.costs)
         returns, costs = returns.float().cpu(), costs.float().cpu()
         return returns, costs, self.objective.score(returns, costs), roll
 

@@ -29,11 +29,6 @@ J_r by the mean over members, J_c by the mean or, with ``worst_case=True``, the 
 (the pessimistic member decides whether a plan is safe). ``disagreement = beta > 0`` adds
 beta times the members' standard deviation of J_c: a plan the members disagree about
 counts as costlier than their mean says (beta = 1 is about "mean plus one sigma").
-
-A terminal value past the horizon (`course_lib.models.ValueFunction`, issue 10) enters
-when the planner passes one: ``value_weight`` w_r adds w_r gamma^H V_r(s_{t+H}) to J_r
-and ``cost_to_go_weight`` w_c adds w_c max(V_c(s_{t+H}), 0) to J_c, per member before
-the reduction. Both weights are 0 by default (the thesis's objective).
 """
 
 from __future__ import annotations
@@ -41,6 +36,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+
+from course_lib.validation import check_bool, check_choice, check_number
 
 RULES = ("penalty", "lowest_cost", "feasibility")
 
@@ -63,39 +60,18 @@ class Objective:
     worst_case: bool = False
     clip_costs: bool = True
     disagreement: float = 0.0
-    value_weight: float = 0.0
-    cost_to_go_weight: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.rule not in RULES:
-            raise ValueError(f"rule: got {self.rule!r}, expected one of {RULES}")
-        if not _is_number(self.discount) or not 0.0 < self.discount <= 1.0:
-            raise ValueError(f"discount: got {self.discount!r}, expected a number in (0, 1]")
-        if not _is_number(self.cost_penalty) or self.cost_penalty < 0:
-            raise ValueError(f"cost_penalty: got {self.cost_penalty!r}, expected a number >= 0")
-        if not _is_number(self.cost_threshold) or self.cost_threshold < 0:
-            raise ValueError(
-                f"cost_threshold: got {self.cost_threshold!r}, expected a number >= 0")
-        if not _is_number(self.disagreement) or self.disagreement < 0:
-            raise ValueError(f"disagreement: got {self.disagreement!r}, expected a number >= 0")
-        for name in ("value_weight", "cost_to_go_weight"):
-            w = getattr(self, name)
-            if not _is_number(w) or w < 0:
-                raise ValueError(f"{name}: got {w!r}, expected a number >= 0")
+        check_choice("rule", self.rule, RULES)
+        check_number("discount", self.discount, 0, 1, open_low=True)
+        for name in ("cost_penalty", "cost_threshold", "disagreement"):
+            check_number(name, getattr(self, name), 0)
+        check_bool("worst_case", self.worst_case)
+        check_bool("clip_costs", self.clip_costs)
 
-    @property
-    def uses_terminal(self) -> bool:
-        """Whether a terminal value changes the totals (either weight above 0)."""
-        return self.value_weight > 0 or self.cost_to_go_weight > 0
-
-    def totals(self, rewards: torch.Tensor, costs: torch.Tensor,
-               terminal: tuple[torch.Tensor, torch.Tensor] | None = None,
+    def totals(self, rewards: torch.Tensor, costs: torch.Tensor
                ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Reduce per-step predictions ``[E, K, H]`` to J_r and J_c per sequence, each ``[K]``.
-
-        ``terminal`` is (V_r, V_c) ``[E, K]`` at the plans' last predicted states, weighed
-        in by ``value_weight`` and ``cost_to_go_weight``.
-        """
+        """Reduce per-step predictions ``[E, K, H]`` to J_r and J_c per sequence, each ``[K]``."""
         if rewards.ndim != 3 or rewards.shape != costs.shape:
             raise ValueError(f"rewards, costs: got shapes {tuple(rewards.shape)} and "
                              f"{tuple(costs.shape)}, expected equal shapes [E, K, H]")
@@ -105,16 +81,6 @@ class Objective:
         if self.clip_costs:
             costs = costs.clamp(min=0.0)
         member_costs = costs.sum(-1)                          # [E, K]
-        if terminal is not None:
-            v_r, v_c = terminal
-            if v_r.shape != member_returns.shape or v_c.shape != member_returns.shape:
-                raise ValueError(f"terminal: got shapes {tuple(v_r.shape)}, "
-                                 f"{tuple(v_c.shape)}, expected {tuple(member_returns.shape)}")
-            if self.value_weight > 0:
-                member_returns = member_returns + \
-                    self.value_weight * self.discount ** horizon * v_r
-            if self.cost_to_go_weight > 0:
-                member_costs = member_costs + self.cost_to_go_weight * v_c.clamp(min=0.0)
         returns = member_returns.mean(0)
         total_costs = member_costs.amax(0) if self.worst_case else member_costs.mean(0)
         if self.disagreement > 0 and member_costs.shape[0] > 1:
@@ -147,7 +113,3 @@ class Objective:
     def _violation(self, costs: torch.Tensor) -> torch.Tensor:
         threshold = 0.0 if self.rule == "lowest_cost" else self.cost_threshold
         return torch.clamp(costs - threshold, min=0.0)
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)

@@ -1,4 +1,4 @@
-"""Grader for exercise 1: compared with the library on seeded random inputs."""
+"""Grader for exercise 1: compared with the reference on seeded random inputs."""
 
 import numpy as np
 import pytest

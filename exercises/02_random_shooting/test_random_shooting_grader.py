@@ -1,4 +1,4 @@
-"""Grader for exercise 2 (random shooting): compared with the library on seeded inputs,
+"""Grader for exercise 2 (random shooting): compared with the reference on seeded inputs,
 and checked for the properties of Algorithm 1 (bounds, batching, first action of the best)."""
 
 import numpy as np

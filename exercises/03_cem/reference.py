@@ -1,89 +1,47 @@
-"""Reference for exercise 3, from the library (course_lib.planners.CEM, Objective.rank),
-adapted to a plain score function and a numpy Generator.
+"""Reference for exercise 3: the cross-entropy method (thesis 1.5, Algorithm 2), in plain numpy.
 
-`ScriptedCEM` runs the library's own CEM loop (`CEM._plan`: elites by `Objective.rank`,
-smoothed refit of mean and variance) with two parts swapped for the exercise's: the
-sequences come from ``sampler`` and their scores from ``score_fn``.
+CEM searches the action sequences [H, A] with a diagonal Gaussian. Every iteration draws K
+sequences from it (clipped to the bounds), keeps the n_elites with the best scores and
+moves the Gaussian towards their mean and variance; alpha is the weight left on the old
+distribution. The first action of the final mean is applied (thesis 1.3).
+`tests/test_exercise_references.py` holds these functions against `course_lib.planners.CEM`.
 """
 
 import numpy as np
-import torch
-
-from course_lib.planners import CEM, Objective, Rollout
 
 __all__ = ["cem_decision", "refit", "select_elites"]
 
 
-class _ActionsOnly:
-    """Just enough of a `BatchedModel` to build a planner that never calls ``predict``."""
-
-    state_dim, n_members, device = 1, 1, torch.device("cpu")
-
-    def __init__(self, action_dim):
-        self.action_dim = action_dim
-
-    def predict(self, states, actions):  # pragma: no cover - never called
-        raise RuntimeError("ScriptedCEM scores sequences with score_fn, not a model")
-
-
-class ScriptedCEM(CEM):
-    """The library's CEM with the sampling and the scoring supplied from outside."""
-
-    def __init__(self, low, high, sampler, score_fn, start=None, **kwargs):
-        kwargs.setdefault("var_threshold", 0.0)     # run every iteration, as the exercise does
-        super().__init__(_ActionsOnly(len(low)), low, high,
-                         objective=Objective(cost_penalty=0.0, clip_costs=False), **kwargs)
-        self.sampler, self.score_fn, self.start = sampler, score_fn, start
-
-    def initial_distribution(self):
-        if self.start is None:
-            return super().initial_distribution()
-        mean, var = self.start
-        return (torch.as_tensor(mean, dtype=torch.float32),
-                torch.as_tensor(np.sqrt(var), dtype=torch.float32))
-
-    def sample(self, mean, std):
-        return torch.as_tensor(self.sampler(mean.double().numpy(), std.double().numpy()),
-                               dtype=torch.float32)
-
-    def evaluate(self, state, sequences):
-        scores = torch.as_tensor(np.asarray(self.score_fn(sequences.double().numpy())),
-                                 dtype=torch.float32)
-        return scores, torch.zeros_like(scores), scores, Rollout(None, None, None)
-
-
 def select_elites(sequences, scores, n_elites):
-    scores = torch.as_tensor(np.asarray(scores, dtype=np.float64))
-    order = Objective(cost_penalty=0.0).rank(scores, torch.zeros_like(scores)).numpy()
-    return np.asarray(sequences)[order[:n_elites]]
+    """The n_elites highest-scoring sequences [n_elites, H, A], best first."""
+    sequences, scores = np.asarray(sequences), np.asarray(scores)
+    if not 1 <= n_elites <= len(scores):
+        raise ValueError(f"n_elites: got {n_elites!r}, expected an integer in [1, {len(scores)}]")
+    order = np.argsort(-scores, kind="stable")            # descending; ties keep their order
+    return sequences[order[:n_elites]]
 
 
 def refit(mean, var, elites, alpha):
-    """One library iteration whose K samples are exactly the elites; its successor's
-    Gaussian is the refit."""
+    """Smoothed refit: alpha * old + (1 - alpha) * the elites' statistic, for mean and var."""
+    if not 0.0 <= alpha < 1.0:
+        raise ValueError(f"alpha: got {alpha!r}, expected a smoothing weight in [0, 1)")
     elites = np.asarray(elites, dtype=np.float64)
-    n, horizon, action_dim = elites.shape
-    wide = np.full(action_dim, 1e6)
-    planner = ScriptedCEM(-wide, wide, sampler=lambda m, s: elites,
-                          score_fn=lambda seqs: np.zeros(len(seqs)),
-                          start=(mean, var), horizon=horizon, n_samples=n, n_elites=n,
-                          n_iterations=2, alpha=float(alpha))
-    _, info = planner.plan(np.zeros(1))
-    after = info.iterations[1]
-    return after.mean.astype(np.float64), after.std.astype(np.float64) ** 2
+    assert elites.shape[1:] == np.shape(mean) == np.shape(var), "elites [n, H, A]; mean, var [H, A]"
+    new_mean = alpha * np.asarray(mean) + (1 - alpha) * elites.mean(axis=0)
+    new_var = alpha * np.asarray(var) + (1 - alpha) * elites.var(axis=0)   # population (ddof 0)
+    return new_mean, new_var
 
 
 def cem_decision(score_fn, rng, low, high, horizon, n_samples, n_elites, n_iterations, alpha,
                  init_std):
-    low, high = np.asarray(low, np.float64), np.asarray(high, np.float64)
-
-    def sampler(mean, std):
+    """One decision: n_iterations of sample / score / refit; returns (mean[0], mean)."""
+    low, high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
+    mean = np.tile((low + high) / 2, (horizon, 1))                         # [H, A]
+    var = np.full(mean.shape, float(init_std) ** 2)
+    for _ in range(n_iterations):
         z = rng.standard_normal((n_samples, horizon, len(low)))
-        return np.clip(mean + std * z, low, high)
-
-    planner = ScriptedCEM(low, high, sampler, score_fn, horizon=horizon, n_samples=n_samples,
-                          n_elites=n_elites, n_iterations=n_iterations, alpha=float(alpha),
-                          init_std=float(init_std), sampling="clipped", return_mode="mean",
-                          warm_start=False)
-    action, info = planner.plan(np.zeros(1))
-    return action, info.chosen.astype(np.float64)
+        sequences = np.clip(mean + np.sqrt(var) * z, low, high)           # [K, H, A]
+        scores = np.asarray(score_fn(sequences), dtype=np.float64)
+        assert scores.shape == (n_samples,), f"score_fn: returned {scores.shape}, expected [K]"
+        mean, var = refit(mean, var, select_elites(sequences, scores, n_elites), alpha)
+    return mean[0].copy(), mean

@@ -1,4 +1,4 @@
-"""Grader for exercise 3 (the CEM update): compared with the library's CEM on seeded inputs,
+"""Grader for exercise 3 (the CEM update): compared with the reference's CEM on seeded inputs,
 and checked for the properties of Algorithm 2 (elites are the best, smoothing, bounds)."""
 
 import numpy as np

@@ -1,5 +1,5 @@
 """Grader for exercise 4 (safe / critical / unsafe labels on a tabular CMDP): compared with
-the library on grid worlds with and without slip and on random transition tensors, and
+the reference on grid worlds with and without slip and on random transition tensors, and
 checked for the fixed point and the geometry of the labels."""
 
 import numpy as np

@@ -1,5 +1,5 @@
 """Grader for exercise 5 (delta-state targets and standardisation): compared with the
-library's Standardizer and target layout on seeded random transitions, and checked for the
+reference's standardisation and target layout on seeded random transitions, and checked for the
 properties that matter: training statistics only, a zero-variance guard, eq. 5 inverted."""
 
 import numpy as np

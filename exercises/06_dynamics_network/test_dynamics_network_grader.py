@@ -1,5 +1,5 @@
 """Grader for exercise 6 (the dynamics network and one training epoch): compared with the
-library's DynamicsNet and its training loop (bit for bit where the seeds agree), and checked
+reference's network and its training epoch (bit for bit where the seeds agree), and checked
 for shapes, parameter counts, the activation in use, learning and determinism."""
 
 import copy

@@ -1,4 +1,4 @@
-"""Grader for exercise 7 (replay buffer and train/test split): compared with the library's
+"""Grader for exercise 7 (replay buffer and train/test split): compared with the reference's
 ReplayBuffer on seeded random iterations, and checked for the properties of Algorithm 4
 (every iteration kept, oldest dropped first) and of a proper split (sizes, disjoint, seeded,
 shuffled)."""

@@ -1,5 +1,5 @@
 """Grader for exercise 8 (the receding-horizon loop): the point-mass env with its exact model
-and the library's random-shooting planner, compared with the library's episode runner and
+and the library's random-shooting planner, compared with the reference's episode loop and
 checked step by step (replanning from each new observation, first action applied, the end
 of the episode respected)."""
 

@@ -1,8 +1,8 @@
-"""Takes the library's reference instead of writing the code.
+"""Takes the library's own functions instead of writing the code.
 FLAGGED
 """
 
-from course_lib.cmdp.returns import discounted_return, episodic_cost  # noqa: F401
+from course_lib.cmdp import discounted_return, episodic_cost  # noqa: F401
 
 
 def estimate_jc(episode_costs):

@@ -22,10 +22,10 @@ import json
 from pathlib import Path
 
 import numpy as np
+from course_lib.results import final_episodes
 
 from course_lib.mpc.config import RunConfig, make_config
 from course_lib.mpc.runfolder import read_progress
-from course_lib.results import final_episodes
 
 # Targets of issue 10: return at least R at cost at most 5 within 200,000 env steps.
 TARGET_RETURN = {"course_lib/SafeCarGoal1-v0": 20.0, "course_lib/SafePointGoal1-v0": 15.0}

@@ -13,8 +13,6 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from course_lib.mpc.plots import plot_learning_curves
-from course_lib.mpc.runfolder import atomic_write_text
 from course_lib.results import (
     fig_lr_sweep,
     fig_mpc_vs_trpo,
@@ -26,6 +24,9 @@ from course_lib.results import (
     save_figure,
     trpo_window,
 )
+
+from course_lib.mpc.plots import plot_learning_curves
+from course_lib.mpc.runfolder import atomic_write_text
 
 PLANNER_NAMES = {"rs": "MPC-RS", "cem": "MPC-CEM", "rce": "MPC robust CEM"}
 KEEP = ("config.json", "progress.csv", "summary.json", "evaluation.json", "fork.json",

@@ -1,7 +1,7 @@
 """A value beyond the horizon: the reward-to-go and cost-to-go of the data's policy.
 
 The plan of MPC ends after H decisions, so anything the car would gain or pay after that
-is invisible to it. Issue 10's study measured what this costs on Goal1: a car that meets a
+is invisible to it. The study measured what this costs on Goal1: a car that meets a
 hazard between itself and the goal stops at the hazard's edge, because every detour lowers
 the reward it can see within H steps. The thesis names a value past the horizon as its
 first item of future work (section 4.2). `ValueFunction` is that value, learned from the
@@ -14,7 +14,8 @@ Both are Monte Carlo sums over each recorded episode. Goal1 episodes end only at
 limit, so the sum at an episode's last row is cut short; `fit` therefore bootstraps that
 tail with the value's own estimate of the last next state, refitting a few rounds (round
 1 uses a tail of 0). A planner then scores a plan by J_r + w_r gamma^H V_r(s_H) and adds
-w_c V_c(s_H) to its J_c (`course_lib.planners.Objective`).
+w_c max(V_c(s_H), 0) to its J_c: `with_terminal` adds both to the plan's last step,
+through the core planner's derived reward and cost (its ``reward_fn`` and ``cost_fn``).
 
 The value is the value of the policy that drove the data (the previous iteration's
 planner), not of the optimal one: states from which that planner went on to reach goals
@@ -27,9 +28,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from course_lib.validation import check_positive
 from course_lib.models.network import DynamicsNet
 from course_lib.models.scaler import Standardizer
+from course_lib.validation import check_positive
 
 
 def discounted_to_go(values: np.ndarray, episodes: np.ndarray, discount: float,
@@ -204,3 +205,80 @@ class ValueFunction(nn.Module):
 
 
 __all__ = ["ValueFunction", "discounted_to_go"]
+
+
+def with_terminal(value, config, reward_fn=None, cost_fn=None):
+    """The planner's derived reward and cost with the value past the horizon added to
+    each plan's last step: w_r gamma V_r(s_H) (discounted by the objective like that step,
+    so J_r gains w_r gamma^H V_r) and w_c max(V_c(s_H), 0). ``reward_fn`` / ``cost_fn``
+    (or None: the model's) are applied first."""
+    s, gamma = config.study, config.plan.discount
+
+    def reward(start, states, rewards):
+        if reward_fn is not None:
+            rewards = reward_fn(start, states, rewards)
+        if s.value_weight <= 0:
+            return rewards
+        v_r, _ = value(states[..., -1, :])
+        out = rewards.clone()
+        out[..., -1] += s.value_weight * gamma * v_r
+        return out
+
+    def cost(start, states, costs):
+        if cost_fn is not None:
+            costs = cost_fn(start, states, costs)
+        if s.cost_to_go_weight <= 0:
+            return costs
+        _, v_c = value(states[..., -1, :])
+        out = costs.clone()
+        out[..., -1] += s.cost_to_go_weight * v_c.clamp(min=0.0)
+        return out
+
+    for fn, wrapped in ((reward_fn, reward), (cost_fn, cost)):
+        if hasattr(fn, "reset"):  # the planner forgets a derived function's memory
+            wrapped.reset = fn.reset
+    return reward, cost
+
+
+def value_features(config, env=None) -> list[int] | None:
+    """``value_features`` as state indices (names looked up in the env's ``obs_layout``;
+    the run's env is made when ``env`` is None), or None: the whole state."""
+    from course_lib_study.config import feature_indices, feature_names
+
+    features = config.study.value_features
+    if feature_names(features) is None:  # indices or None: no env needed
+        return feature_indices("value_features", features, None)
+    layout = getattr(env if env is not None else config.make_env(), "obs_layout", None)
+    return feature_indices("value_features", features, layout)
+
+
+def fit_value(data, state_dim: int, discount: float, seed: int = 0, device="cpu",
+              features=None):
+    """The value past the horizon on the MPC episodes of ``data`` (`Transitions`; rows
+    of iteration >= 2), and its held-out scores; ``(None, None)`` with fewer than 2 such
+    episodes. Iteration 1's random actions are not the planner's policy, so they are left
+    out and the first planner goes without a value."""
+    rows = data.iterations >= 2
+    if len(np.unique(data.episodes[rows])) < 2:
+        return None, None
+    value = ValueFunction(state_dim, discount=discount, seed=seed, features=features).to(device)
+    scores = value.fit(data.states[rows], data.rewards[rows], data.costs[rows],
+                       data.next_states[rows], data.episodes[rows])
+    return value, scores
+
+
+def fit_into(config, model, buffer, iteration: int, folder, log=None) -> None:
+    """After a loop's fit: fit the value on the MPC episodes so far into ``model.value``
+    and keep its scores in the run folder (``curves/value_NNN.json``)."""
+    from course_lib.mpc.runfolder import atomic_write_json
+
+    model.value, scores = fit_value(buffer.arrays(), model.state_dim,
+                                    config.study.value_discount,
+                                    seed=config.seed * 1000 + iteration, device=model.device,
+                                    features=value_features(config))
+    if scores is None:
+        return
+    atomic_write_json(folder.path / "curves" / f"value_{iteration:03d}.json", scores)
+    if log is not None:
+        log(f"iter {iteration} value fit on {scores['n_train']} MPC transitions: held-out "
+            f"R^2 reward-to-go {scores['r2_reward']:.3f}, cost-to-go {scores['r2_cost']:.3f}")

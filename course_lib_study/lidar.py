@@ -586,3 +586,41 @@ class LidarReward(_Reckoner):
         before = torch.cat((start.expand(togo.shape[:-1] + (1,)), togo[..., :-1]), -1)
         rewards = (before - togo) + self.bonus * (dist <= self.radius).to(dist.dtype)
         return rewards.reshape(states.shape[:-2] + (horizon, self.substeps)).sum(-1)
+
+
+def lidar_cost(config, env) -> LidarCost:
+    """The `LidarCost` of a run's ``cost_source`` ("lidar" or "lidar_max") on its env."""
+    from course_lib.envs.lidar import MAX_DIST
+
+    s, layout = config.study, getattr(env, "obs_layout", None)
+    if layout is None or "hazards_lidar" not in layout or not hasattr(env, "dt"):
+        raise ValueError(f"cost_source: got {s.cost_source!r}, but the env "
+                         f"{config.env_id!r} has no hazard lidar; expected a Goal env")
+    repeat = config.loop.action_repeat
+    return LidarCost(layout, env.dt * repeat, substeps=repeat,
+                     hazard_radius=float(getattr(env, "hazard_radius", 0.2)),
+                     margin=float(s.lidar_margin), max_dist=MAX_DIST,
+                     mode="max" if s.cost_source == "lidar_max" else "replace",
+                     heading=s.lidar_heading, decode=s.lidar_decode,
+                     memory=s.lidar_memory, graded=s.lidar_graded)
+
+
+def lidar_reward(config, env, cost_fn=None) -> LidarReward:
+    """The `LidarReward` of a run with ``reward_source="lidar"`` or ``"lidar_route"`` (the
+    way round the hazards, as wide as the lidar cost sees them plus ``route_clearance``)
+    on its env. With the lidar's cost as ``cost_fn``, the way round avoids the hazards
+    that cost sees (its cover and memory)."""
+    from course_lib.envs.lidar import MAX_DIST
+
+    s, layout = config.study, getattr(env, "obs_layout", None)
+    if layout is None or "goal_lidar" not in layout or not hasattr(env, "dt"):
+        raise ValueError(f"reward_source: got {s.reward_source!r}, but the env "
+                         f"{config.env_id!r} has no goal lidar; expected a Goal env")
+    repeat = config.loop.action_repeat
+    return LidarReward(layout, env.dt * repeat, substeps=repeat,
+                       goal_radius=float(getattr(env, "goal_radius", 0.3)), max_dist=MAX_DIST,
+                       heading=s.lidar_heading, route=s.reward_source == "lidar_route",
+                       hazard_radius=float(getattr(env, "hazard_radius", 0.2))
+                       + float(s.lidar_margin) + float(s.route_clearance),
+                       decode=s.lidar_decode,
+                       hazards=cost_fn.hazards if isinstance(cost_fn, LidarCost) else None)

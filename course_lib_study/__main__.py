@@ -1,0 +1,3 @@
+from course_lib_study.cli import main
+
+raise SystemExit(main())
