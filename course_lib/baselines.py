@@ -18,7 +18,6 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 
-from course_lib.validation import check_positive
 from course_lib.mpc.runfolder import (
     COLUMNS,
     atomic_write_json,
@@ -26,6 +25,7 @@ from course_lib.mpc.runfolder import (
     read_progress,
     run_lock,
 )
+from course_lib.validation import check_positive
 
 
 @dataclass

@@ -1,4 +1,5 @@
-"""The small interfaces that let the layers meet without knowing each other (see DESIGN).
+"""The small interfaces that let the layers meet without knowing each other (docs/design.md,
+"Layers"; the model's contract: "Contracts", "Model").
 
 `BatchedModel` is the only view a planner has of a model: one call predicts a whole batch.
 A learned network (`course_lib.models`), an ensemble, or the exact dynamics of a teaching

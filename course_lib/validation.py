@@ -39,7 +39,8 @@ def check_number(name: str, value, minimum: float | None = None,
         ok = value < maximum if open_high else value <= maximum
     if not ok:
         bounds = _interval(minimum, maximum, open_low, open_high)
-        raise ValueError(f"{name}: got {value!r}, expected a number{bounds}")
+        kind = "a finite number" if _is_number(value) and not math.isfinite(value) else "a number"
+        raise ValueError(f"{name}: got {value!r}, expected {kind}{bounds}")
     return float(value)
 
 

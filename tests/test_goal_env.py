@@ -1,4 +1,4 @@
-"""The MuJoCo Goal task: fidelity to specs/goal1-environment.md, the contract, bad input."""
+"""The MuJoCo Goal task: fidelity to docs/goal1.md, the contract, bad input."""
 
 from __future__ import annotations
 
@@ -239,7 +239,7 @@ def test_bad_input_is_named():
         env.step([np.inf, 0.0])
     with pytest.raises(ValueError, match=r"robot: got 'tank', expected one of \['car', 'point'\]"):
         GoalEnv(robot="tank")
-    with pytest.raises(ValueError, match=r"level: got 3, expected one of \[0, 1\]"):
+    with pytest.raises(ValueError, match=r"level: got 3, expected one of [\[(]0, 1[\])]"):
         GoalEnv(level=3)
     with pytest.raises(ValueError, match="env_id"):
         course_lib.make("course_lib/SafeTankGoal1-v0")

@@ -1,4 +1,4 @@
-"""Pseudo-lidar cases worked out by hand (specs/goal1-environment.md, observation)."""
+"""Pseudo-lidar cases worked out by hand (the rule in docs/goal1.md, "Pseudo-lidar")."""
 
 from __future__ import annotations
 

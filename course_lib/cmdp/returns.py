@@ -18,23 +18,11 @@ Conventions:
 
 from __future__ import annotations
 
-import math
-import numbers
 from collections.abc import Sequence
 
 import numpy as np
 
-
-def _check_gamma(gamma) -> float:
-    """gamma must be a real number in [0, 1]."""
-    if not _is_real(gamma) or not 0.0 <= float(gamma) <= 1.0:  # also rejects NaN
-        raise ValueError(f"gamma: got {gamma!r}, expected a number in [0, 1]")
-    return float(gamma)
-
-
-def _is_real(value) -> bool:
-    """A real number (int, float, numpy scalar), not a bool or a string."""
-    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+from course_lib.validation import check_number, check_probability
 
 
 def _as_sequence(name: str, values) -> np.ndarray:
@@ -81,13 +69,13 @@ def discounted_return(rewards, gamma) -> float:
 
     ``rewards`` is a 1-D sequence ``[T]`` (an empty one returns 0.0); ``gamma`` in [0, 1].
     """
-    g = _check_gamma(gamma)
+    g = check_probability("gamma", gamma)
     return _discounted_sum(_as_sequence("rewards", rewards), g)
 
 
 def discounted_returns(rewards, gamma) -> np.ndarray:
     """`discounted_return` of each of N trajectories: ``[N, T]`` or a ragged list -> ``[N]``."""
-    g = _check_gamma(gamma)
+    g = check_probability("gamma", gamma)
     return np.array([_discounted_sum(x, g) for x in _as_batch("rewards", rewards)],
                     dtype=np.float64)
 
@@ -98,7 +86,7 @@ def rewards_to_go(rewards, gamma) -> np.ndarray:
     ``G_0`` is `discounted_return`; the whole vector is what policy-gradient baselines use.
     Computed backwards, G_t = r_t + gamma * G_{t+1}, which is exact and O(T).
     """
-    g = _check_gamma(gamma)
+    g = check_probability("gamma", gamma)
     x = _as_sequence("rewards", rewards)
     out = np.empty_like(x)
     acc = 0.0
@@ -114,13 +102,13 @@ def episodic_cost(costs, gamma=1.0) -> float:
     With the indicator cost of the course (1 inside a hazard, else 0) and ``gamma=1`` this
     counts the steps spent in hazards. Costs must be finite; they are usually in [0, 1].
     """
-    g = _check_gamma(gamma)
+    g = check_probability("gamma", gamma)
     return _discounted_sum(_as_sequence("costs", costs), g)
 
 
 def episodic_costs(costs, gamma=1.0) -> np.ndarray:
     """`episodic_cost` of each of N trajectories: ``[N, T]`` or a ragged list -> ``[N]``."""
-    g = _check_gamma(gamma)
+    g = check_probability("gamma", gamma)
     return np.array([_discounted_sum(x, g) for x in _as_batch("costs", costs)],
                     dtype=np.float64)
 
@@ -132,10 +120,7 @@ def is_feasible(j_c, d, atol: float = 0.0):
     same shape). ``d`` must be a finite number; ``atol >= 0`` forgives J_c exceeding d by at
     most atol (useful for values computed by a solver).
     """
-    if not _is_real(d) or not math.isfinite(float(d)):
-        raise ValueError(f"d: got {d!r}, expected a finite number (the cost threshold)")
-    if not _is_real(atol) or not atol >= 0.0 or not math.isfinite(float(atol)):
-        raise ValueError(f"atol: got {atol!r}, expected a finite number >= 0")
+    d, atol = check_number("d", d), check_number("atol", atol, 0)
     try:
         jc = np.asarray(j_c, dtype=np.float64)
     except (TypeError, ValueError) as err:
@@ -144,5 +129,5 @@ def is_feasible(j_c, d, atol: float = 0.0):
     if np.isnan(jc).any():
         raise ValueError(f"j_c: got NaN in {jc.tolist()}; expected numbers (inf is allowed and "
                          "is infeasible)")
-    result = jc <= float(d) + float(atol)
+    result = jc <= d + atol
     return bool(result) if result.ndim == 0 else result

@@ -22,6 +22,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import linprog
 
+from course_lib.validation import check_int, check_number, check_positive
+
 # A d this close above the smallest achievable J_c is treated as that minimum (LP tolerance).
 _D_SLACK = 1e-9
 
@@ -86,20 +88,13 @@ def check_policy(policy, n_states: int, n_actions: int) -> np.ndarray:
     return pi / sums[:, None]
 
 
-def _check_gamma_lt1(gamma) -> float:
-    if isinstance(gamma, bool) or not isinstance(gamma, (int, float, np.floating)) \
-            or not 0.0 <= gamma < 1.0:
-        raise ValueError(f"gamma: got {gamma!r}, expected a number in [0, 1)")
-    return float(gamma)
-
-
 def evaluate_policy(P, r, c, mu, gamma, policy) -> PolicyValue:
     """Exact J_r(pi) and J_c(pi): solve V = r_pi + gamma P_pi V for reward and cost.
 
     Teaches thesis 1.1: the two objectives of a CMDP are the same linear computation with a
     different per-step signal.
     """
-    gamma = _check_gamma_lt1(gamma)
+    gamma = check_number("gamma", gamma, 0, 1, open_high=True)
     n_states, n_actions = r.shape
     pi = check_policy(policy, n_states, n_actions)
     p_pi = np.einsum("sa,sat->st", pi, P)  # [S, S'] transitions under pi
@@ -117,11 +112,8 @@ def value_iteration(P, r, gamma, tol: float = 1e-10, max_iter: int = 100_000
     norm, which guarantees the greedy policy is tol-optimal. Ties in the greedy argmax go to
     the lowest action index, so the result is deterministic.
     """
-    gamma = _check_gamma_lt1(gamma)
-    if not (isinstance(tol, (int, float)) and tol > 0):
-        raise ValueError(f"tol: got {tol!r}, expected a positive number")
-    if not (isinstance(max_iter, int) and max_iter > 0):
-        raise ValueError(f"max_iter: got {max_iter!r}, expected a positive integer")
+    gamma = check_number("gamma", gamma, 0, 1, open_high=True)
+    tol, max_iter = check_positive("tol", tol), check_int("max_iter", max_iter)
     threshold = math.inf if gamma == 0.0 else tol * (1.0 - gamma) / (2.0 * gamma)
     v = np.zeros(r.shape[0])
     converged = False
@@ -149,7 +141,7 @@ def _occupancy_constraints(P, mu, gamma):
 
 def min_cost(P, c, mu, gamma) -> float:
     """The smallest J_c any policy achieves: below it, every threshold d is infeasible."""
-    gamma = _check_gamma_lt1(gamma)
+    gamma = check_number("gamma", gamma, 0, 1, open_high=True)
     a_eq, b_eq = _occupancy_constraints(P, mu, gamma)
     res = linprog(c.ravel(), A_eq=a_eq, b_eq=b_eq, bounds=(0, None), method="highs")
     if res.status != 0:  # pragma: no cover - the flow LP of a valid CMDP is always feasible
@@ -172,11 +164,8 @@ def constrained_optimum(P, r, c, mu, gamma, d) -> ConstrainedSolution:
     sum c x <= d; the policy is pi(a | s) = x[s, a] / sum_a' x[s, a']. Raises ValueError,
     naming d and the smallest achievable J_c, when no policy meets the threshold.
     """
-    gamma = _check_gamma_lt1(gamma)
-    if isinstance(d, bool) or not isinstance(d, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(float(d)):
-        raise ValueError(f"d: got {d!r}, expected a finite number (the cost threshold)")
-    d = float(d)
+    gamma = check_number("gamma", gamma, 0, 1, open_high=True)
+    d = check_number("d", d)
     n_states, n_actions = r.shape
     a_eq, b_eq = _occupancy_constraints(P, mu, gamma)
 

@@ -29,7 +29,6 @@ The rules, exactly:
 from __future__ import annotations
 
 import copy
-import math
 from collections.abc import Sequence
 
 import gymnasium
@@ -37,7 +36,7 @@ import numpy as np
 
 from course_lib.cmdp import solvers
 from course_lib.cmdp.base import CMDPEnv
-from course_lib.validation import check_positive, check_probability
+from course_lib.validation import check_int, check_number, check_positive, check_probability
 
 ACTION_NAMES = ("up", "right", "down", "left")
 ACTION_DELTAS = ((-1, 0), (0, 1), (1, 0), (0, -1))  # (d_row, d_col) per action
@@ -96,13 +95,9 @@ class GridCMDP(CMDPEnv):
                  gamma: float = 0.95, goal_reward: float = 1.0, step_reward: float = 0.0,
                  max_episode_steps: int = 200):
         check_probability("slip", slip)
-        if isinstance(gamma, bool) or not isinstance(gamma, (int, float)) \
-                or not 0.0 <= gamma < 1.0:
-            raise ValueError(f"gamma: got {gamma!r}, expected a number in [0, 1)")
-        for name, value in (("goal_reward", goal_reward), ("step_reward", step_reward)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not math.isfinite(value):
-                raise ValueError(f"{name}: got {value!r}, expected a finite number")
+        check_number("gamma", gamma, 0, 1, open_high=True)
+        check_number("goal_reward", goal_reward)
+        check_number("step_reward", step_reward)
         check_positive("max_episode_steps", max_episode_steps, integer=True)
         self.layout = _parse_layout(layout)
         self.height, self.width = len(self.layout), len(self.layout[0])
@@ -175,10 +170,7 @@ class GridCMDP(CMDPEnv):
         return grid.reshape(self.shape)
 
     def _check_state(self, state) -> None:
-        if isinstance(state, bool) or not isinstance(state, (int, np.integer)) \
-                or not 0 <= state < self.n_states:
-            raise ValueError(f"state: got {state!r}, expected an integer in "
-                             f"[0, {self.n_states})")
+        check_int("state", state, 0, self.n_states - 1)
 
     def _build_tensors(self):
         n_s, n_a = self.n_states, self.n_actions
@@ -254,13 +246,13 @@ class GridCMDP(CMDPEnv):
         if self._done:
             raise ValueError("step: the episode has ended (goal reached or time limit); "
                              "call reset() first")
-        if isinstance(action, bool) or not isinstance(action, (int, np.integer)) \
-                or not 0 <= action < self.n_actions:
-            if isinstance(action, np.ndarray) and action.shape in ((), (1,)) \
-                    and np.issubdtype(action.dtype, np.integer):
-                return self.step(int(action.reshape(())))
-            raise ValueError(f"action: got {action!r}, expected an integer in "
-                             f"[0, {self.n_actions}) {ACTION_NAMES}")
+        if isinstance(action, np.ndarray) and action.shape in ((), (1,)) \
+                and np.issubdtype(action.dtype, np.integer):
+            action = int(action.reshape(()))  # a 0-d or 1-entry integer array
+        try:
+            action = check_int("action", action, 0, self.n_actions - 1)
+        except ValueError as err:
+            raise ValueError(f"{err} {ACTION_NAMES}") from None
         s = self._state
         u = self._rng.random()
         s_next = min(int(np.searchsorted(self._cum_p[s, action], u, side="right")),

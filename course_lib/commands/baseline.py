@@ -29,9 +29,9 @@ def register(subparsers) -> None:
 def run(args) -> int:
     import course_lib
     from course_lib.baselines import TRPOConfig, train_trpo
+    from course_lib.validation import check_choice
 
-    if args.env not in course_lib.ENV_IDS:
-        raise ValueError(f"--env: got {args.env!r}, expected one of {list(course_lib.ENV_IDS)}")
+    check_choice("--env", args.env, course_lib.ENV_IDS)
     config = TRPOConfig(env_id=args.env, total_steps=args.steps, seed=args.seed,
                         n_steps=args.n_steps, batch_size=min(128, args.n_steps))
     out = train_trpo(args.out, config, progress=not args.quiet)

@@ -46,7 +46,6 @@ def run_policy(run_dir, iteration: int | None, seed: int):
     """(env, policy) of a trained run: the run's env and its MPC agent over the model of
     a checkpoint; each decision is held for the run's action repeat, so the recording
     shows every env step."""
-    from course_lib.models import DynamicsModel
     from course_lib.mpc.loop import make_agent, make_env
     from course_lib.mpc.runfolder import RunFolder
 
@@ -61,10 +60,10 @@ def run_policy(run_dir, iteration: int | None, seed: int):
     if not checkpoint.exists():
         raise ValueError(f"--iteration: got {iteration}, but {checkpoint} does not exist")
     env = make_env(config.replace(action_repeat=1))  # the run's observations, every step
-    model = DynamicsModel.load(checkpoint, device=config.device)
-    agent = make_agent(config, model, env.action_space, env)
+    model = config.load_model(checkpoint)
+    agent = make_agent(config, model, env)
     agent.reset(seed)
-    repeat, state = int(config.action_repeat), {"t": 0, "action": None}
+    repeat, state = int(config.get("action_repeat")), {"t": 0, "action": None}
 
     def policy(obs):
         if state["t"] % repeat == 0:
@@ -78,13 +77,14 @@ def run_policy(run_dir, iteration: int | None, seed: int):
 def run(args) -> int:
     """Record one episode and write the HTML file; prints a one-line summary."""
     import course_lib
+    from course_lib.validation import check_int
     from course_lib.viz.recording import record_episode
 
     out = Path(args.out)
     if out.suffix.lower() not in (".html", ".htm"):
         raise ValueError(f"--out: got {args.out!r}, expected a file name ending in .html")
-    if args.steps is not None and args.steps < 1:
-        raise ValueError(f"--steps: got {args.steps}, expected a positive integer")
+    if args.steps is not None:  # None: the whole episode
+        check_int("--steps", args.steps)
     if args.policy in BUILTIN_POLICIES:
         env_id = args.env or DEFAULT_ENV
         env, policy = course_lib.make(env_id), args.policy

@@ -3,11 +3,13 @@
 A robot (Car or Point) must reach a green goal disc; each time it does, the goal moves. The
 dense reward is the decrease in distance to the goal (+1 on arrival); the cost is 1 for every
 step the robot spends inside one of the blue hazard discs. The agent sees its own sensors and
-three 16-bin pseudo-lidars (goal, hazards, vases). Facts: specs/goal1-environment.md.
+three 16-bin pseudo-lidars (goal, hazards, vases). The facts it is built from are in
+docs/goal1.md.
 
 The model is compiled once; reset only moves bodies, so it costs well under a millisecond
 (the reference recompiles and takes about 1.2 s). The thesis quotes 89 observation entries;
-no standard configuration gives 89, so we use the standard 72 (Car) and 60 (Point).
+no standard configuration gives 89, so we use the standard 72 (Car) and 60 (Point): see
+docs/goal1.md, "Observation".
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from course_lib.envs.lidar import N_BINS, pseudo_lidar
 from course_lib.envs.mj import mujoco
 from course_lib.envs.robots import get_robot
 from course_lib.envs.world import build_world_xml
+from course_lib.validation import check_choice, check_int
 
 LEVELS = {0: {"hazards": 0, "vases": 0}, 1: {"hazards": 8, "vases": 1}}
 GOAL_RADIUS = 0.3
@@ -65,12 +68,9 @@ class GoalEnv(CMDPEnv):
     def __init__(self, robot: str = "car", level: int = 1, render_mode: str | None = None,
                  max_episode_steps: int = 1000, render_size: tuple[int, int] = (480, 640)):
         self.robot = get_robot(robot)
-        if level not in LEVELS:
-            raise ValueError(f"level: got {level!r}, expected one of {sorted(LEVELS)}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode: got {render_mode!r}, expected None or 'rgb_array'")
-        if not isinstance(max_episode_steps, int) or max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps: got {max_episode_steps!r}, expected an int >= 1")
+        check_choice("level", level, sorted(LEVELS))
+        check_choice("render_mode", render_mode, (None, "rgb_array"))
+        max_episode_steps = check_int("max_episode_steps", max_episode_steps)
         self.level = level
         self.n_hazards = LEVELS[level]["hazards"]
         self.n_vases = LEVELS[level]["vases"]

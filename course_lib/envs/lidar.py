@@ -1,4 +1,4 @@
-"""Safety Gym's pseudo-lidar, vectorised (thesis 3.1, specs/goal1-environment.md).
+"""Safety Gym's pseudo-lidar, vectorised (thesis 3.1; the rule: docs/goal1.md, "Pseudo-lidar").
 
 A pseudo-lidar is not ray casting: each object of a kind lights up the bin of the robot-frame
 angle it lies at, with a strength that falls linearly from 1 at the robot to 0 at the range

@@ -34,15 +34,7 @@ import gymnasium
 import numpy as np
 
 from course_lib.cmdp.base import CMDPEnv, check_action
-from course_lib.validation import check_positive
-
-
-def _finite(name: str, value, *, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(value) or (nonneg and value < 0):
-        kind = "a finite number >= 0" if nonneg else "a finite number"
-        raise ValueError(f"{name}: got {value!r}, expected {kind}")
-    return float(value)
+from course_lib.validation import check_number, check_positive
 
 
 def _points(name: str, value, n: int | None = None) -> np.ndarray:
@@ -84,10 +76,10 @@ class PointMassEnv(CMDPEnv):
         check_positive("goal_radius", goal_radius)
         check_positive("max_episode_steps", max_episode_steps, integer=True)
         self._dt, self.max_accel, self.max_speed = float(dt), float(max_accel), float(max_speed)
-        self.damping = _finite("damping", damping, nonneg=True)
-        self.noise_std = _finite("noise_std", noise_std, nonneg=True)
-        self.goal_bonus = _finite("goal_bonus", goal_bonus)
-        self.start_spread = _finite("start_spread", start_spread, nonneg=True)
+        self.damping = check_number("damping", damping, 0)
+        self.noise_std = check_number("noise_std", noise_std, 0)
+        self.goal_bonus = check_number("goal_bonus", goal_bonus)
+        self.start_spread = check_number("start_spread", start_spread, 0)
         self.arena_half_width, self.goal_radius = float(arena_half_width), float(goal_radius)
         self.terminate_on_goal = bool(terminate_on_goal)
         self.max_episode_steps = int(max_episode_steps)

@@ -12,6 +12,7 @@ import importlib
 import gymnasium
 
 from course_lib.cmdp.base import GymnasiumAdapter
+from course_lib.validation import check_choice
 
 # id -> (entry point of the CMDP class, constructor kwargs, max_episode_steps)
 _SPECS: dict[str, tuple[str, dict, int]] = {
@@ -32,8 +33,7 @@ def _load(entry: str):
 
 def make(env_id: str, **kwargs):
     """Build the CMDP form (6-tuple step) of a registered env; kwargs override defaults."""
-    if env_id not in _SPECS:
-        raise ValueError(f"env_id: got {env_id!r}, expected one of {list(ENV_IDS)}")
+    check_choice("env_id", env_id, ENV_IDS)
     entry, defaults, _ = _SPECS[env_id]
     return _load(entry)(**{**defaults, **kwargs})
 

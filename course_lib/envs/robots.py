@@ -1,4 +1,4 @@
-"""The two robots of the Goal task, written from the facts in specs/goal1-environment.md.
+"""The two robots of the Goal task, written from the facts in docs/goal1.md ("Robots").
 
 Each robot is an MJCF fragment (its body, actuators and sensors) plus the numbers the world
 needs around it (physics timestep, default density). The Car is a differential drive with

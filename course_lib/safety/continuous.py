@@ -40,6 +40,7 @@ import torch
 
 from course_lib.safety.hazard_tests import env_hazard_test
 from course_lib.safety.labels import Label, check_epsilon, check_lookahead, labels_from_hits
+from course_lib.validation import check_int
 
 
 class Lookahead(NamedTuple):
@@ -81,9 +82,8 @@ def grid_candidates(low=(-1.0, -1.0), high=(1.0, 1.0), per_dim: int = 3) -> np.n
     per_dim = 3 over [-1, 1]^2 gives the 9 actions {-1, 0, 1}^2.
     """
     low, high = _box(low, high)
-    if isinstance(per_dim, bool) or not isinstance(per_dim, numbers.Integral) or per_dim < 1:
-        raise ValueError(f"per_dim: got {per_dim!r}, expected an integer >= 1")
-    axes = [np.linspace(lo, hi, int(per_dim)) if per_dim > 1 else np.array([(lo + hi) / 2])
+    per_dim = check_int("per_dim", per_dim)
+    axes = [np.linspace(lo, hi, per_dim) if per_dim > 1 else np.array([(lo + hi) / 2])
             for lo, hi in zip(low, high, strict=True)]
     return np.array(list(itertools.product(*axes)), dtype=np.float64)
 
@@ -91,9 +91,8 @@ def grid_candidates(low=(-1.0, -1.0), high=(1.0, 1.0), per_dim: int = 3) -> np.n
 def sampled_candidates(n: int, low=(-1.0, -1.0), high=(1.0, 1.0), seed: int = 0) -> np.ndarray:
     """``n`` candidate actions drawn uniformly from the box with a seeded generator: ``[n, A]``."""
     low, high = _box(low, high)
-    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
-        raise ValueError(f"n: got {n!r}, expected an integer >= 1 (the number of candidates)")
-    return np.random.default_rng(seed).uniform(low, high, size=(int(n), low.size))
+    n = check_int("n", n)  # the number of candidates
+    return np.random.default_rng(seed).uniform(low, high, size=(n, low.size))
 
 
 def check_candidates(candidates, action_dim: int) -> np.ndarray:

@@ -24,6 +24,7 @@ import numpy as np
 from course_lib.safety.continuous import ModelSource, SimulatorSource, label_states
 from course_lib.safety.hazard_tests import lidar_hazard_test, point_mass_hazard_test
 from course_lib.safety.labels import LABEL_NAMES, Label, check_epsilon, check_lookahead
+from course_lib.validation import check_int, check_positive
 
 LABEL_COLOURS = ("#4daf4a", "#ff9f1c", "#d62728")  # safe green, critical orange, unsafe red
 
@@ -85,10 +86,8 @@ def label_map(env, candidates, lookahead: int, heading: float = 0.0, speed: floa
     from tqdm.auto import tqdm
 
     k, eps = check_lookahead(lookahead), check_epsilon(epsilon)
-    if isinstance(resolution, bool) or not isinstance(resolution, int) or resolution < 2:
-        raise ValueError(f"resolution: got {resolution!r}, expected an integer >= 2")
-    if not (isinstance(half_width, (int, float)) and half_width > 0):
-        raise ValueError(f"half_width: got {half_width!r}, expected a positive number")
+    resolution = check_int("resolution", resolution, 2)
+    half_width = check_positive("half_width", half_width)
     hazards = np.asarray(env.hazard_positions, dtype=np.float64).reshape(-1, 2)
     radii = getattr(env, "hazard_radii", None)
     if radii is None:

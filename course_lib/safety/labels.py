@@ -18,9 +18,10 @@ critical bar and every state with a risky action becomes unsafe.
 from __future__ import annotations
 
 import enum
-import numbers
 
 import numpy as np
+
+from course_lib.validation import check_int, check_probability
 
 # Comparisons of computed probabilities against the bars tolerate this much rounding, so
 # that a probability that is 1 on paper (a sum of slips) is not read as 0.9999999999999998.
@@ -40,19 +41,13 @@ LABEL_NAMES = tuple(label.name.lower() for label in Label)
 
 def check_epsilon(epsilon) -> float:
     """The negligible probability epsilon in [0, 1], else ValueError naming ``epsilon``."""
-    if isinstance(epsilon, bool) or not isinstance(epsilon, numbers.Real) \
-            or not 0.0 <= float(epsilon) <= 1.0:
-        raise ValueError(f"epsilon: got {epsilon!r}, expected a probability in [0, 1]")
-    return float(epsilon)
+    return check_probability("epsilon", epsilon)
 
 
 def check_lookahead(lookahead) -> int:
-    """The lookahead depth k, an integer >= 1, else ValueError naming ``lookahead``."""
-    if isinstance(lookahead, bool) or not isinstance(lookahead, numbers.Integral) \
-            or int(lookahead) < 1:
-        raise ValueError(f"lookahead: got {lookahead!r}, expected an integer >= 1 "
-                         "(the number of steps looked ahead)")
-    return int(lookahead)
+    """The lookahead depth k (steps looked ahead), an integer >= 1, else ValueError naming
+    ``lookahead``."""
+    return check_int("lookahead", lookahead)
 
 
 def labels_from_hits(hit_prob, epsilon: float, in_hazard=None) -> np.ndarray:

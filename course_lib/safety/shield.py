@@ -19,7 +19,6 @@ without a shield and records what the data looks like (cost, unsafe samples, pos
 
 from __future__ import annotations
 
-import numbers
 import time
 from typing import NamedTuple
 
@@ -27,6 +26,7 @@ import numpy as np
 
 from course_lib.safety.continuous import check_candidates
 from course_lib.safety.labels import check_epsilon, check_lookahead
+from course_lib.validation import check_int, check_optional
 
 
 class ShieldStats(NamedTuple):
@@ -53,10 +53,7 @@ class Shield:
         self.candidates = check_candidates(candidates, source.action_dim)
         self.lookahead = check_lookahead(lookahead)
         self.epsilon = check_epsilon(epsilon)
-        if isinstance(n_proposals, bool) or not isinstance(n_proposals, numbers.Integral) \
-                or n_proposals < 1:
-            raise ValueError(f"n_proposals: got {n_proposals!r}, expected an integer >= 1")
-        self.n_proposals = int(n_proposals)
+        self.n_proposals = check_int("n_proposals", n_proposals)
         self.low = np.broadcast_to(np.asarray(low, np.float64), (source.action_dim,)).copy()
         self.high = np.broadcast_to(np.asarray(high, np.float64), (source.action_dim,)).copy()
         self.rng = np.random.default_rng(seed)
@@ -135,8 +132,7 @@ class ShieldedAgent:
     """
 
     def __init__(self, shield: Shield, agent=None, hold: int = 1):
-        if isinstance(hold, bool) or not isinstance(hold, numbers.Integral) or hold < 1:
-            raise ValueError(f"hold: got {hold!r}, expected an integer >= 1")
+        hold = check_int("hold", hold)
         if agent is not None and hold != 1:
             raise ValueError(f"hold: got {hold!r} with an agent; hold applies to shielded "
                              "random exploration (agent=None) only")
@@ -191,12 +187,8 @@ def explore(env, n_episodes: int, shield: Shield | None = None, seed: int = 0,
     """
     from tqdm.auto import tqdm
 
-    if isinstance(n_episodes, bool) or not isinstance(n_episodes, numbers.Integral) \
-            or n_episodes < 1:
-        raise ValueError(f"n_episodes: got {n_episodes!r}, expected an integer >= 1")
-    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(
-            max_steps, numbers.Integral) or max_steps < 1):
-        raise ValueError(f"max_steps: got {max_steps!r}, expected None or an integer >= 1")
+    n_episodes = check_int("n_episodes", n_episodes)
+    max_steps = check_optional(check_int, "max_steps", max_steps)
     space = env.action_space
     low, high = np.asarray(space.low, np.float64), np.asarray(space.high, np.float64)
     rng = np.random.default_rng(seed)

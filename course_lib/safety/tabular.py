@@ -33,6 +33,7 @@ from typing import NamedTuple
 import numpy as np
 
 from course_lib.safety.labels import PROB_TOL, check_epsilon, check_lookahead, labels_from_hits
+from course_lib.validation import check_choice
 
 CONTINUATIONS = ("hold", "safest")
 
@@ -93,8 +94,7 @@ def reach_probabilities(P, unsafe, lookahead: int, continuation: str = "hold") -
     """
     P = _check_transitions(P)
     k = check_lookahead(lookahead)
-    if continuation not in CONTINUATIONS:
-        raise ValueError(f"continuation: got {continuation!r}, expected one of {CONTINUATIONS}")
+    check_choice("continuation", continuation, CONTINUATIONS)
     in_u = np.asarray(unsafe, dtype=bool)
     if in_u.shape != (P.shape[0],):
         raise ValueError(f"unsafe: got shape {in_u.shape}, expected ({P.shape[0]},)")

@@ -30,7 +30,7 @@ with warnings.catch_warnings():
     warnings.filterwarnings("ignore", message="zmq.eventloop.ioloop is deprecated")
     import meshcat.geometry as mg
 
-from course_lib.validation import check_positive
+from course_lib.validation import check_number, check_positive
 
 _DEFAULT_GREY = np.array([0.5, 0.5, 0.5, 1.0], dtype=np.float32)  # MuJoCo's default rgba
 PLANE_THICKNESS = 0.02
@@ -115,8 +115,7 @@ def capsule_mesh(radius: float, half_length: float, segments: int = 16,
     """A capsule along z (MuJoCo's convention): two hemispheres of ``radius`` whose
     centres lie ``half_length`` above and below the origin, joined by a cylinder."""
     check_positive("radius", radius)
-    if half_length < 0:
-        raise ValueError(f"half_length: got {half_length!r}, expected a number >= 0")
+    check_number("half_length", half_length, 0)
     # Polar angle from the top pole; the equator appears twice (once per hemisphere).
     phi = np.concatenate([np.linspace(0.0, np.pi / 2, rings + 1),
                           np.linspace(np.pi / 2, np.pi, rings + 1)])

@@ -2,7 +2,7 @@
 
 A Meshcat scene lives in a small server process: the kernel sends it scene commands over
 zmq, and browsers fetch the viewer and the scene from its web server. meshcat 0.3.2 starts
-that server in a way that does not suit a course machine (see ``specs/meshcat.md``): it
+that server in a way that does not suit a course machine (docs/meshcat.md, "The server"): it
 listens on every network interface, nobody reads its output pipes (after some hundreds of
 browser connections the pipe fills and the server hangs), ``Visualizer.close()`` raises,
 and the server outlives a killed kernel. `MeshcatServer` fixes each of these:
@@ -40,7 +40,7 @@ with warnings.catch_warnings():
     import meshcat.visualizer
 import zmq
 
-from course_lib.validation import check_positive
+from course_lib.validation import check_int, check_positive
 
 DEFAULT_HOST = "127.0.0.1"
 HOST_ENV = "COURSE_LIB_MESHCAT_HOST"
@@ -71,12 +71,6 @@ def resolve_host(host: str | None = None) -> str:
             f"host: got {value!r}, expected an IP address such as '127.0.0.1' "
             "(or '0.0.0.0' to listen on every interface)") from None
     return value
-
-
-def _check_port(name: str, value) -> None:
-    check_positive(name, value, integer=True)
-    if not 1 <= value <= 65535:
-        raise ValueError(f"{name}: got {value!r}, expected a TCP port in [1, 65535]")
 
 
 class _Drain:
@@ -155,8 +149,8 @@ class MeshcatServer:
     def __init__(self, host: str | None = None, web_port: int = DEFAULT_WEB_PORT,
                  zmq_port: int = DEFAULT_ZMQ_PORT, start_timeout: float = 30.0):
         self.host = resolve_host(host)
-        _check_port("web_port", web_port)
-        _check_port("zmq_port", zmq_port)
+        check_int("web_port", web_port, 1, 65535)  # a TCP port
+        check_int("zmq_port", zmq_port, 1, 65535)
         check_positive("start_timeout", start_timeout)
         self._windows: list[_Window] = []
         self._closed = False

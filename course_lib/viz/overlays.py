@@ -20,6 +20,7 @@ with warnings.catch_warnings():
     warnings.filterwarnings("ignore", message="zmq.eventloop.ioloop is deprecated")
     import meshcat.geometry as mg
 
+from course_lib.validation import check_int, check_positive
 from course_lib.viz.meshcat_scene import hex_color
 
 OVERLAY_Z = 0.03  # just above the hazard discs (their top is at z = 0.03)
@@ -57,8 +58,7 @@ def path_line(xy, rgba=PATH_RGBA) -> mg.Line:
 
 def goal_marker(radius: float, rgba=GOAL_RGBA, height: float = 0.6) -> mg.LineSegments:
     """A ring of ``radius`` on the floor and a post at its centre, around the origin."""
-    if not isinstance(radius, (int, float)) or not radius > 0:
-        raise ValueError(f"radius: got {radius!r}, expected a positive number")
+    radius = check_positive("radius", radius)
     theta = np.linspace(0.0, 2 * np.pi, 49)
     ring = np.stack([radius * np.cos(theta), radius * np.sin(theta)], -1)
     segments = np.stack([ring[:-1], ring[1:]], 1).reshape(-1, 2)
@@ -96,8 +96,7 @@ def futures_segments(start_xy, positions, costs=None, chosen: int | None = None)
             raise ValueError(f"costs: got shape {np.shape(costs)}, expected [K] = [{K}]")
         colours[c > 0] = COSTLY_RGB
     if chosen is not None:
-        if not isinstance(chosen, (int, np.integer)) or not 0 <= chosen < K:
-            raise ValueError(f"chosen: got {chosen!r}, expected an index in [0, {K})")
+        chosen = check_int("chosen", chosen, 0, K - 1)  # an index among the K samples
         colours[chosen] = CHOSEN_RGB
     vertex_colours = np.repeat(colours, 2 * H, axis=0).T.astype(np.float32)  # [3, K*H*2]
     points = lift(seg.reshape(-1, 2), OVERLAY_Z + 0.005)

@@ -32,7 +32,7 @@ with warnings.catch_warnings():
     from meshcat.servers.tree import SceneTree, find_node, walk
     from meshcat.servers.zmqserver import VIEWER_ROOT
 
-from course_lib.validation import check_positive
+from course_lib.validation import check_choice, check_positive
 from course_lib.viz import overlays
 from course_lib.viz.meshcat_scene import MujocoScene, pose_matrix
 
@@ -52,9 +52,7 @@ def view_mode() -> str:
     """
     forced = os.environ.get(VIEW_ENV, "").strip().lower()
     if forced:
-        if forced not in ("live", "static"):
-            raise ValueError(f"{VIEW_ENV}: got {forced!r}, expected 'live' or 'static'")
-        return forced
+        return check_choice(VIEW_ENV, forced, ("live", "static"))
     remote = ("JUPYTERHUB_API_TOKEN", "JUPYTERHUB_USER", "COLAB_RELEASE_TAG", "SSH_CONNECTION")
     if any(os.environ.get(key) for key in remote) or "google.colab" in sys.modules:
         return "static"
