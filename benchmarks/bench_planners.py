@@ -9,9 +9,9 @@ Measures, on the CPU:
 2. how the time per decision grows with K and H (random shooting);
 3. the split of an episode's wall time on SafeCarGoal1 between planning, physics (env.step)
    and the rest (the loop, recording), for MPC-RS with the thesis settings;
-4. the `best` preset's CEM (K = 400, H = 10, 4 iterations, reward and cost networks of
-   their own, the cost from the next nearest reading) and what issue 10's planner options
-   add to it: a value past the horizon, iCEM's coloured noise and kept elites, the checked
+4. the study's `best` preset's CEM (K = 400, H = 10, 4 iterations, reward and cost
+   networks of their own, the cost from the next nearest reading; `course_lib_study`) and
+   what the study's planner options add to it: a value past the horizon, iCEM's coloured noise and kept elites, the checked
    mean, the cost read off the lidar along the predicted path (`LidarCost`), that cost
    and the reward read off the goal lidar (`LidarReward`) together, the same with the
    reward of the way round the hazards (``route=True``: a grid Dijkstra per decision),
@@ -74,11 +74,13 @@ def decision_table(model) -> dict:
 
 def option_table() -> dict:
     """ms per decision of the best preset's CEM on a 73-entry state, plain and with the
-    planner options of issue 10 (the weights are untrained: only the time is measured)."""
+    study's planner options (the weights are untrained: only the time is measured)."""
     import course_lib
-    from course_lib.envs.wrappers import NearestReading
-    from course_lib.models.value import ValueFunction
-    from course_lib.planners import LidarCost, LidarReward, Objective
+    from course_lib_study import StudyModel, StudyModelConfig, make_config
+    from course_lib_study.icem import ICEM
+    from course_lib_study.lidar import LidarCost, LidarReward
+    from course_lib_study.value import ValueFunction, with_terminal
+    from course_lib_study.wrappers import NearestReading
 
     car = NearestReading(course_lib.make("course_lib/SafeCarGoal1-v0"), "hazards_lidar")
     lidar = LidarCost(car.obs_layout, car.dt * 4, substeps=4, margin=0.05)
@@ -86,7 +88,7 @@ def option_table() -> dict:
     # the cover of what the lidar may show (random readings in every bin: many arcs, so
     # an upper bound on its cost)
     cover = LidarCost(car.obs_layout, car.dt * 4, substeps=4, margin=0.05, decode="cover")
-    # ... less what the last 25 decisions' readings rule out (module docstring, 1c)
+    # ... less what the last 25 decisions' readings rule out
     memory = LidarCost(car.obs_layout, car.dt * 4, substeps=4, margin=0.05, decode="cover",
                        memory=25)
     route = LidarReward(car.obs_layout, car.dt * 4, substeps=4, route=True, hazard_radius=0.25)
@@ -94,34 +96,33 @@ def option_table() -> dict:
     memory_route = LidarReward(car.obs_layout, car.dt * 4, substeps=4, route=True,
                                hazard_radius=0.35, hazards=memory.hazards)
 
-    config = ModelConfig(hidden_sizes=(200, 200, 200), separate_reward=True,
-                         separate_cost=True, cost_head="classifier", cost_input="next_state",
-                         cost_features=[STATE_DIM], device="cpu")
-    model = DynamicsModel(STATE_DIM + 1, ACTION_DIM, config)
+    config = StudyModelConfig(hidden_sizes=(200, 200, 200), separate_reward=True,
+                              separate_cost=True, cost_head="classifier",
+                              cost_input="next_state", cost_features=[STATE_DIM], device="cpu")
+    model = StudyModel(STATE_DIM + 1, ACTION_DIM, config)
     # an ensemble of 5 (each member with its own reward and cost networks), as PETS
-    ensemble = DynamicsModel(STATE_DIM + 1, ACTION_DIM,
-                             dataclasses.replace(config, ensemble_size=5))
-    value = ValueFunction(STATE_DIM + 1)
+    ensemble = StudyModel(STATE_DIM + 1, ACTION_DIM,
+                          dataclasses.replace(config, ensemble_size=5))
+    value_reward, value_cost = with_terminal(
+        ValueFunction(STATE_DIM + 1),
+        make_config("fast", mode="interactive", value_weight=1.0, cost_to_go_weight=1.0))
     out = {}
-    for name, extra, objective, terminal in (
-            ("plain", {}, Objective(), None),
-            ("value", {}, Objective(value_weight=1.0, cost_to_go_weight=1.0), value),
-            ("icem", {"noise_beta": 2.0, "keep_elites": 0.3, "return_mode": "best"},
-             Objective(), None),
-            ("checked", {"return_mode": "checked"}, Objective(), None),
-            ("lidar_cost", {"cost_fn": lidar}, Objective(), None),
-            ("lidar_cost_reward", {"cost_fn": lidar, "reward_fn": goal}, Objective(), None),
-            ("lidar_cost_route", {"cost_fn": lidar, "reward_fn": route}, Objective(), None),
-            ("lidar_cover_reward", {"cost_fn": cover, "reward_fn": goal}, Objective(), None),
-            ("lidar_memory_reward", {"cost_fn": memory, "reward_fn": goal}, Objective(),
-             None),
-            ("lidar_memory_route", {"cost_fn": memory, "reward_fn": memory_route},
-             Objective(), None),
-            ("ensemble5", {}, Objective(), None)):
-        planner = CEM(ensemble if name == "ensemble5" else model, LOW, HIGH, horizon=10,
-                      n_samples=400, n_elites=40,
-                      n_iterations=4, var_threshold=0.0, objective=objective,
-                      terminal=terminal, **extra)
+    for name, extra in (
+            ("plain", {}),
+            ("value", {"reward_fn": value_reward, "cost_fn": value_cost}),
+            ("icem", {"noise_beta": 2.0, "keep_elites": 0.3, "return_mode": "best"}),
+            ("checked", {"return_mode": "checked"}),
+            ("lidar_cost", {"cost_fn": lidar}),
+            ("lidar_cost_reward", {"cost_fn": lidar, "reward_fn": goal}),
+            ("lidar_cost_route", {"cost_fn": lidar, "reward_fn": route}),
+            ("lidar_cover_reward", {"cost_fn": cover, "reward_fn": goal}),
+            ("lidar_memory_reward", {"cost_fn": memory, "reward_fn": goal}),
+            ("lidar_memory_route", {"cost_fn": memory, "reward_fn": memory_route}),
+            ("ensemble5", {})):
+        kind = ICEM if name in ("icem", "checked") else CEM
+        planner = kind(ensemble if name == "ensemble5" else model, LOW, HIGH, horizon=10,
+                       n_samples=400, n_elites=40, n_iterations=4, var_threshold=0.0,
+                       **extra)
         rng = np.random.default_rng(0)
         times = []
         n = 35    # 5 warm-up decisions, then 30 timed (the memory full from the 26th)

@@ -45,9 +45,7 @@ def test_every_command_has_help(command, capsys):
     (["train", "--env", "nowhere"], "--env"),
     (["train", "--elites", "200", "--planner", "cem"], "elites"),
     (["train", "--resume"], "no run"),
-    (["train", "--at", "1"], "--at"),
-    (["train", "--fork", "/no/such/run"], "no run"),
-    (["train", "--fork", "/no/such/run", "--resume"], "--fork"),
+    (["train", "--config", "/no/such/run"], "--config"),
     (["evaluate", "/no/such/run"], "no run"),
     (["compare", "/no/such/run"], "progress.csv"),
     (["demo", "--seed", "x"], "--seed"),
@@ -127,29 +125,6 @@ def test_a_killed_run_resumes_from_its_folder_with_nothing_lost_or_duplicated(tm
     assert not list(run.rglob(".*.tmp"))
 
 
-def test_train_fork_continues_a_run_with_changed_settings(tmp_path, capsys):
-    assert main(["train", *TINY, "--out", str(tmp_path / "src")]) == 0
-    assert main(["train", "--fork", str(tmp_path / "src"), "--at", "1", "--out",
-                 str(tmp_path / "new"), "--iterations", "2", "--episodes-per-iteration", "1",
-                 "--horizon", "3", "--no-progress", "--quiet"]) == 0
-    rows = read_progress(tmp_path / "new")
-    assert [r["phase"] for r in rows] == ["random", "random", "eval", "mpc", "eval"]
-    source = read_progress(tmp_path / "src")
-    assert [r["ep_return"] for r in rows[:3]] == [r["ep_return"] for r in source]
-    assert main(["train", "--fork", str(tmp_path / "src"), "--out", str(tmp_path / "x"),
-                 "--env", PM]) == 2
-    assert "--env" in capsys.readouterr().err
-    # the model's shape changes only with --refit, which replays the forked evaluation
-    assert main(["train", "--fork", str(tmp_path / "src"), "--out", str(tmp_path / "e"),
-                 "--ensemble-size", "2", "--no-progress", "--quiet"]) == 2
-    assert "needs refit=True (--refit)" in capsys.readouterr().err
-    assert main(["train", "--fork", str(tmp_path / "src"), "--out", str(tmp_path / "e"),
-                 "--ensemble-size", "2", "--refit", "--no-progress", "--quiet"]) == 0
-    assert [r["phase"] for r in read_progress(tmp_path / "e")] == ["random", "random", "eval"]
-    assert main(["train", *TINY, "--out", str(tmp_path / "r"), "--refit"]) == 2
-    assert "--refit: only with --fork SOURCE" in capsys.readouterr().err
-
-
 def test_train_config_runs_a_saved_run_again(tmp_path, capsys):
     """`train --config RUN/config.json` starts from a saved config, not a preset: the
     same seed then gives the same episodes (how the study's committed runs are rerun)."""
@@ -158,18 +133,26 @@ def test_train_config_runs_a_saved_run_again(tmp_path, capsys):
     again = tmp_path / "again"
     assert main(["train", "--config", str(src / "config.json"), "--out", str(again),
                  "--no-progress", "--quiet"]) == 0
+    cut = lambda rows: [(r["phase"], r["ep_return"], r["ep_cost"]) for r in rows]  # noqa: E731
     saved = json.loads((src / "config.json").read_text())
     rerun = json.loads((again / "config.json").read_text())
     assert {k: v for k, v in rerun.items() if k not in ("progress", "verbose")} == \
         {k: v for k, v in saved.items() if k not in ("progress", "verbose")}
-    cut = lambda rows: [(r["phase"], r["ep_return"], r["ep_cost"]) for r in rows]  # noqa: E731
+    # ... and so does the flat form of the run folders made before the settings were grouped
+    flat = {k: v for k, v in saved.items() if k not in ("loop", "plan", "model", "kind")}
+    for group in ("loop", "plan", "model"):
+        flat.update(saved[group])
+    (tmp_path / "flat.json").write_text(json.dumps(flat))
+    assert main(["train", "--config", str(tmp_path / "flat.json"), "--out",
+                 str(tmp_path / "flat"), "--no-progress", "--quiet"]) == 0
+    assert cut(read_progress(tmp_path / "flat")) == cut(read_progress(src))
     assert cut(read_progress(again)) == cut(read_progress(src))
     # a folder works as well, and an option overrides the saved value
     assert main(["train", "--config", str(src), "--out", str(tmp_path / "h"), "--horizon",
                  "3", "--iterations", "1", "--quiet", "--no-progress"]) == 0
-    assert json.loads((tmp_path / "h" / "config.json").read_text())["horizon"] == 3
+    assert json.loads((tmp_path / "h" / "config.json").read_text())["plan"]["horizon"] == 3
     capsys.readouterr()
-    assert main(["train", "--config", str(src), "--preset", "best", "--out",
+    assert main(["train", "--config", str(src), "--preset", "fast", "--out",
                  str(tmp_path / "x")]) == 2
     assert "--config" in capsys.readouterr().err
     assert main(["train", "--config", str(tmp_path / "none"), "--out",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -106,22 +108,52 @@ def test_action_repeat_counts_goals_and_ends_with_the_episode():
 
 def test_thesis_preset_has_the_thesis_numbers():
     cfg = make_config("thesis", mode="interactive")
-    assert cfg.hidden_sizes == (500, 500, 500) and cfg.activation == "relu"
-    assert (cfg.lr, cfg.batch_size, cfg.epochs, cfg.test_fraction) == (1e-4, 128, 100, 0.2)
-    assert (cfg.planner, cfg.horizon, cfg.samples) == ("rs", 5, 100)
-    assert (cfg.random_episodes, cfg.episodes_per_iteration, cfg.eval_episodes) == (200, 200, 50)
-    assert cfg.replay_buffer and cfg.action_repeat == 1
+    model, plan, loop = cfg.model, cfg.plan, cfg.loop
+    assert model.hidden_sizes == (500, 500, 500) and model.activation == "relu"
+    assert (model.lr, model.batch_size, model.epochs, model.test_fraction) == (1e-4, 128, 100, 0.2)
+    assert (plan.planner, plan.horizon, plan.samples) == ("rs", 5, 100)
+    assert (loop.random_episodes, loop.episodes_per_iteration, loop.eval_episodes) == (200, 200, 50)
+    assert loop.replay_buffer and loop.action_repeat == 1
     assert cfg.env_id == "course_lib/SafeCarGoal1-v0"
+
+
+def test_settings_are_grouped_and_named_flat():
+    cfg = make_config("fast", mode="interactive", horizon=8, plan={"samples": 30},
+                      model={"init_std": 0.05})
+    assert (cfg.plan.horizon, cfg.plan.samples, cfg.model.init_std) == (8, 30, 0.05)
+    assert cfg.get("horizon") == 8 and cfg.get("init_std") is None  # the planner's sigma
+    assert cfg.model.seed == cfg.seed and cfg.replace(seed=3).model.seed == 3
+    assert "seed" not in cfg.to_dict()["model"]  # one place for the seed
+    fields_per_group = {g: len(dataclasses.fields(k)) for g, k in RunConfig.GROUPS.items()}
+    own = len(dataclasses.fields(RunConfig)) - len(RunConfig.GROUPS)
+    assert own + fields_per_group["loop"] + fields_per_group["plan"] <= 35, fields_per_group
+    with pytest.raises(ValueError, match="model: unknown settings \\['seed'\\]"):
+        cfg.replace(model={"seed": 1})
+
+
+def test_old_flat_configs_load_and_study_settings_are_named():
+    flat = {**{k: v for k, v in make_config("thesis", mode="interactive").to_dict().items()
+               if k not in ("loop", "plan", "model", "kind")},
+            "horizon": 7, "hidden_sizes": [64, 64], "model_extra": {"loss": "huber"},
+            "cost_source": "model", "random_hold": 1}  # study settings at "off" load
+    cfg = RunConfig.from_dict(flat)
+    assert (cfg.plan.horizon, cfg.model.hidden_sizes, cfg.model.loss) == (7, (64, 64), "huber")
+    with pytest.raises(ValueError, match="random_hold: got 4, a setting of course_lib_study"):
+        RunConfig.from_dict({**flat, "random_hold": 4})
+    with pytest.raises(ValueError, match="made by 'course_lib_study'"):
+        RunConfig.from_dict({"kind": "course_lib_study"})
 
 
 def test_ci_mode_shrinks_presets_but_explicit_values_win():
     fast = make_config("fast", mode="interactive")
     ci = make_config("fast", mode="ci")
-    assert ci.random_episodes < fast.random_episodes and ci.epochs < fast.epochs
-    assert ci.max_episode_steps is not None and ci.hidden_sizes != fast.hidden_sizes
+    assert ci.loop.random_episodes < fast.loop.random_episodes
+    assert ci.model.epochs < fast.model.epochs
+    assert ci.loop.max_episode_steps is not None
+    assert ci.model.hidden_sizes != fast.model.hidden_sizes
     mine = make_config("fast", mode="ci", epochs=7, horizon=9)
-    assert mine.epochs == 7 and mine.horizon == 9
-    assert make_config("thesis", mode="ci").samples <= 50
+    assert mine.model.epochs == 7 and mine.plan.horizon == 9
+    assert make_config("thesis", mode="ci").plan.samples <= 50
 
 
 def test_config_round_trips_and_rejects_bad_values():
@@ -134,13 +166,15 @@ def test_config_round_trips_and_rejects_bad_values():
                       ({"lr": 0.0}, "lr"), ({"cost_head": "x"}, "cost_head"),
                       ({"objective": "max"}, "objective"), ({"alpha": 1.0}, "alpha"),
                       ({"max_episode_steps": 0}, "max_episode_steps"),
-                      ({"model_extra": {"nope": 1}}, "model_extra")]:
+                      ({"model": {"nope": 1}}, "model")]:
         with pytest.raises(ValueError, match=name):
             make_config("fast", mode="interactive", **bad)
     with pytest.raises(ValueError, match="preset"):
         make_config("slow")
     with pytest.raises(ValueError, match="unknown"):
         RunConfig.from_dict({"horizn": 5})
+    with pytest.raises(ValueError, match="horizn: not a setting"):
+        make_config("fast", horizn=5)
 
 
 def test_make_agent_builds_each_planner_with_its_objective(env):
@@ -148,10 +182,10 @@ def test_make_agent_builds_each_planner_with_its_objective(env):
     for name, kind in (("rs", "RandomShooting"), ("cem", "CEM"), ("rce", "RobustCEM")):
         cfg = make_config("fast", mode="interactive", planner=name, samples=40, elites=4,
                           cost_penalty=2.5, discount=0.9)
-        agent = make_agent(cfg, model, env.action_space)
+        agent = make_agent(cfg, model, env)
         assert type(agent.planner).__name__ == kind
         assert agent.planner.objective.discount == 0.9
     rce = make_agent(make_config("fast", mode="interactive", planner="rce", cost_threshold=0.3),
-                     model, env.action_space).planner
+                     model, env).planner
     assert rce.objective.rule == "feasibility" and rce.objective.worst_case
     assert rce.objective.cost_threshold == 0.3

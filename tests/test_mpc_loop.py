@@ -20,7 +20,6 @@ from course_lib.mpc import (
     RandomAgent,
     RunFolder,
     evaluate,
-    fork,
     make_config,
     read_progress,
     run_episode,
@@ -88,7 +87,7 @@ def test_run_folder_has_everything_the_design_names(tmp_path):
     assert steps == sorted(steps) and steps[-1] == sum(r["ep_steps"] for r in rows
                                                        if r["phase"] != "eval")
     assert np.isnan(rows[0]["train_loss"]) and rows[3]["val_loss"] > 0
-    assert json.loads((run.path / "config.json").read_text())["samples"] == 30
+    assert json.loads((run.path / "config.json").read_text())["plan"]["samples"] == 30
     assert set(run.curves()) == {1, 2} and len(run.curves()[2]["train_loss"]) == 2
     assert run.checkpoint_path(1).exists() and run.checkpoint_path(2).exists()
     assert (run.figures / "learning_curves.png").exists()
@@ -123,7 +122,7 @@ def test_resume_can_extend_a_run_but_not_change_it(tmp_path):
     train(_tiny(iterations=1), out=tmp_path / "run")
     rows = train(out=tmp_path / "run", resume=True, iterations=2).rows
     assert max(r["iteration"] for r in rows) == 2
-    assert RunFolder(tmp_path / "run").config().iterations == 2
+    assert RunFolder(tmp_path / "run").config().loop.iterations == 2
     with pytest.raises(ValueError, match="horizon"):
         train(out=tmp_path / "run", resume=True, horizon=9)
     with pytest.raises(FileNotFoundError, match="no run"):
@@ -180,85 +179,3 @@ def test_a_run_folder_in_use_is_refused_and_a_stale_lock_taken_over(tmp_path):
     with run_lock(tmp_path):
         assert (tmp_path / ".lock").read_text() == str(os.getpid())
     assert not (tmp_path / ".lock").exists()
-
-
-def test_a_fork_without_changes_continues_as_the_run_itself_would(tmp_path):
-    reference = train(_tiny(iterations=3), out=tmp_path / "reference").rows
-    train(_tiny(iterations=1), out=tmp_path / "source")
-    fork(tmp_path / "source", tmp_path / "fork", 1, iterations=3)
-    rows = train(out=tmp_path / "fork", resume=True).rows
-    assert _core(rows) == _core(reference)
-    record = json.loads((tmp_path / "fork" / "fork.json").read_text())
-    assert record == {"source": str(tmp_path / "source"), "iteration": 1,
-                      "changes": {"iterations": 3}}
-
-
-def test_a_fork_shares_the_iterations_before_it_and_changes_the_later_ones(tmp_path):
-    source = train(_tiny(iterations=2), out=tmp_path / "source").rows
-    fork(tmp_path / "source", tmp_path / "fork", 1, horizon=2, samples=5)
-    rows = train(out=tmp_path / "fork", resume=True).rows
-    before = [r for r in source if r["iteration"] == 1]
-    assert _core([r for r in rows if r["iteration"] == 1]) == _core(before)
-    later = [r for r in rows if r["iteration"] == 2]
-    assert len(later) == 3 and _core(later) != _core([r for r in source if r["iteration"] == 2])
-    assert RunFolder(tmp_path / "fork").config().horizon == 2
-    assert RunFolder(tmp_path / "source").config().horizon == 4     # the source is untouched
-    assert _core(read_progress(tmp_path / "source")) == _core(source)
-
-
-def test_a_fork_that_plans_with_a_value_fits_one_on_the_copied_mpc_episodes(tmp_path):
-    from course_lib.models import DynamicsModel
-
-    train(_tiny(iterations=2), out=tmp_path / "source")
-    assert DynamicsModel.load(RunFolder(tmp_path / "source").checkpoint_path(2)).value is None
-    fork(tmp_path / "source", tmp_path / "fork", value_weight=1.0, value_discount=0.9)
-    folder = RunFolder(tmp_path / "fork")
-    assert DynamicsModel.load(folder.checkpoint_path(2)).value is not None
-    assert (folder.path / "curves" / "value_002.json").exists()
-    assert DynamicsModel.load(folder.checkpoint_path(1)).value is None
-    # a fork of the fork with another discount gets a value of its own
-    fork(folder.path, tmp_path / "again", value_discount=0.5)
-    value = DynamicsModel.load(RunFolder(tmp_path / "again").checkpoint_path(2)).value
-    assert value.discount == 0.5
-
-
-def test_a_fork_refuses_what_would_not_match_the_copied_data(tmp_path):
-    train(_tiny(iterations=1), out=tmp_path / "source")
-    with pytest.raises(ValueError, match="seed"):
-        fork(tmp_path / "source", tmp_path / "a", seed=3)
-    with pytest.raises(ValueError, match=r"\['hidden_sizes'\] needs refit=True"):
-        fork(tmp_path / "source", tmp_path / "b", hidden_sizes=(8,))
-    with pytest.raises(ValueError, match="horizn"):
-        fork(tmp_path / "source", tmp_path / "c", horizn=3)
-    with pytest.raises(ValueError, match=r"iteration: got 2.*\[1\]"):
-        fork(tmp_path / "source", tmp_path / "d", 2)
-    with pytest.raises(FileExistsError):
-        fork(tmp_path / "source", tmp_path / "source", 1)
-    assert not any((tmp_path / name).exists() for name in "abcd")
-
-
-def test_a_refit_fork_changes_the_model_shape_and_replays_the_forked_evaluation(tmp_path):
-    from course_lib.models import DynamicsModel
-
-    source = train(_tiny(iterations=2), out=tmp_path / "source").rows
-    fork(tmp_path / "source", tmp_path / "fork", 1, refit=True, ensemble_size=2, iterations=2)
-    folder = RunFolder(tmp_path / "fork")
-    assert DynamicsModel.load(folder.checkpoint_path(1)).n_members == 2
-    assert folder.count(1, "random") == RunFolder(tmp_path / "source").count(1, "random")
-    assert folder.count(1, "eval") == 0  # the old model's evaluation is not the new one's
-    record = json.loads((folder.path / "fork.json").read_text())
-    assert record["refit"] is True and record["changes"] == {"ensemble_size": 2}
-    rows = train(out=tmp_path / "fork", resume=True).rows
-    assert DynamicsModel.load(folder.checkpoint_path(2)).n_members == 2
-    src_eval = [r for r in source if r["iteration"] == 1 and r["phase"] == "eval"]
-    new_eval = [r for r in rows if r["iteration"] == 1 and r["phase"] == "eval"]
-    assert len(new_eval) == len(src_eval)
-    assert _core(new_eval) != _core(src_eval)  # another model on the same episode seeds
-    assert _core([r for r in rows if r["phase"] == "random"]) == \
-        _core([r for r in source if r["phase"] == "random"])
-    # the same refit gives the same model and the same plans (deterministic)
-    fork(tmp_path / "source", tmp_path / "again", 1, refit=True, ensemble_size=2, iterations=2)
-    again = train(out=tmp_path / "again", resume=True).rows
-    assert _core(again) == _core(rows)
-    with pytest.raises(ValueError, match="refit: got 'yes'"):
-        fork(tmp_path / "source", tmp_path / "bad", 1, refit="yes")

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field, fields
 
 from course_lib import modes
 from course_lib.models import DynamicsModel, ModelConfig
-from course_lib.planners import PLANNERS, Objective
+from course_lib.planners import PLANNERS, RULES, Objective
 from course_lib.validation import (
     check_bool,
     check_choice,
@@ -91,6 +91,8 @@ class PlanConfig:
         check_number("var_threshold", self.var_threshold, 0)
         check_optional(check_choice, "return_mode", self.return_mode, self.RETURN_MODES)
         check_optional(check_bool, "worst_case", self.worst_case)
+        check_choice("objective", self.objective, RULES)
+        check_number("disagreement_penalty", self.disagreement_penalty, 0)
         if self.planner != "rs" and self.elites > self.samples:
             raise ValueError(f"elites: got {self.elites}, expected at most samples = "
                              f"{self.samples}")
