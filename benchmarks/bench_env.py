@@ -1,6 +1,6 @@
 """Env steps per second (random actions, resets excluded) and reset time, both robots.
 
-Reference (specs/goal1-environment.md, Safety-Gymnasium 1.0.0 on a 2-core machine): about
+Reference (docs/goal1.md, Safety-Gymnasium 1.0.0 on a 2-core machine): about
 1,000 Car and 1,650 Point steps/s, 1.2 s per reset. Target: >= 4,000 Car steps/s, reset < 5 ms.
 """
 

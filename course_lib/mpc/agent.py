@@ -27,7 +27,7 @@ class MPCAgent:
     for one env cannot silently drive another. ``replan_every`` n > 1 applies the first n
     actions of each plan before planning again (the planner's warm start moves on with
     them): a car then follows one plan for n decisions instead of switching between
-    equally good ones at every decision (issue 10), for 1/n of the planning time.
+    equally good ones at every decision, for 1/n of the planning time.
     """
 
     def __init__(self, planner: Planner, action_space=None, replan_every: int = 1):
@@ -70,7 +70,7 @@ class RandomAgent:
     ``hold`` > 1 keeps each drawn action for that many decisions. Uniform noise drawn
     afresh every step averages out, so a randomly driven car hardly moves; held actions
     reach the speeds a planner drives at, so the model sees them before it plans with
-    them (issue 10's study). ``hold=1`` is the thesis.
+    them. ``hold=1`` is the thesis.
     """
 
     def __init__(self, action_space, seed: int = 0, hold: int = 1):

@@ -230,8 +230,7 @@ class RunConfig:
                              f"{cls.__name__}")
         return cls().replace(**flat)
 
-    # Settings of the flat form that no longer exist, with the value that meant "off"
-    # (a file that holds that value loads; any other value names the package that owns it).
+    # Settings of the flat form that no longer exist: name -> (owner, the value of "off")
     LEGACY: typing.ClassVar[dict] = {}
 
     # ------------------------------------------------------------ the run's parts
@@ -318,21 +317,17 @@ def migrate_flat(data: dict, legacy: dict) -> dict:
     return flat
 
 
-def _legacy_study_settings() -> dict:
-    """The settings the flat form held for the Goal1 study, with their "off" values."""
-    off = {"random_hold": 1, "obs_nearest": None, "separate_reward": False,
-           "separate_cost": False, "cost_lookahead": 0, "cost_input": "state_action",
-           "cost_features": None, "cost_rotations": False, "cost_margin": 0.0,
-           "onpolicy_repeat": 1, "keep_elites": 0.0, "noise_beta": 0.0, "replan_every": 1,
-           "cost_source": "model", "lidar_margin": 0.0, "lidar_decode": "peaks",
-           "lidar_memory": 0, "lidar_graded": False, "reward_source": "model",
-           "route_clearance": 0.0, "lidar_heading": "gyro", "value_weight": 0.0,
-           "cost_to_go_weight": 0.0, "value_discount": 0.97, "value_features": None,
-           "shield": "off", "shield_source": "model", "shield_lookahead": 3}
-    return {name: ("course_lib_study", value) for name, value in off.items()}
-
-
-RunConfig.LEGACY = _legacy_study_settings()
+# The Goal1 study's settings in the flat form, at their "off" values: a run folder of the
+# core that holds them loads, and any other value names the package that reads it.
+_STUDY_OFF = dict(
+    random_hold=1, obs_nearest=None, separate_reward=False, separate_cost=False,
+    cost_lookahead=0, cost_input="state_action", cost_features=None, cost_rotations=False,
+    cost_margin=0.0, onpolicy_repeat=1, keep_elites=0.0, noise_beta=0.0, replan_every=1,
+    cost_source="model", lidar_margin=0.0, lidar_decode="peaks", lidar_memory=0,
+    lidar_graded=False, reward_source="model", route_clearance=0.0, lidar_heading="gyro",
+    value_weight=0.0, cost_to_go_weight=0.0, value_discount=0.97, value_features=None,
+    shield="off", shield_source="model", shield_lookahead=3)
+RunConfig.LEGACY = {name: ("course_lib_study", off) for name, off in _STUDY_OFF.items()}
 
 # Presets: flat overrides on the defaults (which are the thesis's numbers).
 PRESETS: dict[str, dict] = {

@@ -7,6 +7,8 @@
 * `plot_compare`: several runs' return and cost against env steps in one figure (the MPC
   runs and the TRPO baseline write the same progress.csv columns).
 * `plot_cem_iterations`: one CEM decision's Gaussian narrowing over its iterations (1.5).
+* `lr_sweep` and `plot_lr_sweep`: one network fitted at several learning rates on the
+  same data, and its curves side by side (Fig. 24-25: over- and underfitting).
 
 Figures are built with `matplotlib.figure.Figure` (no pyplot state), so they can be saved
 from a script and shown in a notebook alike.
@@ -158,3 +160,29 @@ def save_run_figures(run) -> list[Path]:
         tmp.replace(path)
         paths.append(path)
     return paths
+
+
+def lr_sweep(data, lrs, state_dim: int, action_dim: int, *, epochs: int = 30,
+             hidden_sizes=(200, 200, 200), seed: int = 0, progress: bool = False) -> dict:
+    """The learning curve (`LearningCurve.to_dict`) of the same network fitted on the same
+    ``data`` at each learning rate in ``lrs``, by lr (for Fig. 24-25)."""
+    from course_lib.models import DynamicsModel, ModelConfig
+
+    return {float(lr): DynamicsModel(state_dim, action_dim, ModelConfig(
+        hidden_sizes=tuple(hidden_sizes), lr=float(lr), epochs=epochs, seed=seed)).fit(
+            data, progress=progress).to_dict() for lr in lrs}
+
+
+def plot_lr_sweep(curves: dict, title: str | None = None) -> Figure:
+    """Fig. 24-25: train and test loss per epoch for each learning rate, side by side."""
+    fig = Figure(figsize=(3.2 * len(curves), 3.2), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(curves), sharey=True))
+    for ax, (lr, curve) in zip(axes, sorted(curves.items(), reverse=True), strict=True):
+        epochs = np.arange(1, len(curve["train_loss"]) + 1)
+        ax.plot(epochs, curve["train_loss"], label="train")
+        ax.plot(epochs, curve["test_loss"], label="test")
+        ax.set(title=f"lr = {lr:g}", xlabel="epoch", yscale="log")
+    axes[0].set_ylabel("loss (standardised)")
+    axes[0].legend()
+    fig.suptitle(title or "Learning rate: over- and underfitting")
+    return fig

@@ -1,6 +1,6 @@
 """The run folder: everything a run leaves behind, written so that a kill loses nothing.
 
-Layout (see DESIGN, "Logs")::
+Layout (docs/design.md, "Run folder")::
 
     RUN/config.json                 the RunConfig
     RUN/versions.json               Python's and the libraries' versions it started with
