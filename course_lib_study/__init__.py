@@ -11,7 +11,7 @@ cost and reward functions. Its command line is the core's over these::
     python -m course_lib_study fork runs/best --at 1 --out runs/best-h15 --horizon 15 --iterations 2
     python -m course_lib_study page            # rebuild docs/results.md from the committed runs
 
-What each lever bought is on the study's page, docs/study.md.
+What each lever bought is in the study's section of docs/results.md.
 """
 
 from course_lib_study.config import (

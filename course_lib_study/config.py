@@ -20,9 +20,8 @@ from course_lib.validation import (
     check_choice,
     check_int,
     check_number,
-    check_optional,
 )
-from course_lib_study.model import StudyModel, StudyModelConfig
+from course_lib_study.model import COST_INPUTS, StudyModel, StudyModelConfig
 
 SHIELDS = ("off", "random", "mpc", "both")
 SHIELD_SOURCES = ("model", "simulator")
@@ -123,8 +122,7 @@ class StudyLevers:
                               ("lidar_heading", LIDAR_HEADINGS), ("lidar_decode", LIDAR_DECODES),
                               ("shield", SHIELDS), ("shield_source", SHIELD_SOURCES)):
             check_choice(name, getattr(self, name), choices)
-        check_optional(check_choice, "cost_input", self.cost_input,
-                       ("state_action", "next_state", "state_features"))
+        check_choice("cost_input", self.cost_input, COST_INPUTS)
         if self.cost_margin and self.cost_input != "next_state":
             raise ValueError(f"cost_margin: got {self.cost_margin!r}, but it needs "
                              f"cost_input='next_state'; got cost_input={self.cost_input!r}")
@@ -171,6 +169,14 @@ class StudyConfig(RunConfig):
         if self.study.replan_every > self.plan.horizon:
             raise ValueError(f"replan_every: got {self.study.replan_every}, expected at most "
                              f"horizon = {self.plan.horizon}")
+        self._check_model_levers()
+
+    def _check_model_levers(self) -> None:
+        """Build the model's settings once, so that a combination of model levers the
+        model refuses fails here, not at the run's first fit after the random phase.
+        Named ``cost_features`` stand in for indices (the env's layout resolves them)."""
+        names = feature_names(self.study.cost_features)
+        self.model_config(None if names is None else {n: slice(0, 1) for n in names})
 
     # ------------------------------------------------------------ the run's parts
     def make_env(self):
@@ -263,9 +269,10 @@ class StudyConfig(RunConfig):
             fit_into(self, model, buffer, iteration, folder, log)
 
 
-# The best found on SafeCarGoal1 (docs/study.md): a planning step of 4 env steps and CEM
-# over 10 of them; reward and cost each on a network of their own, the cost as a
-# class-weighted classifier; 50 random episodes, then rounds of 25 MPC episodes.
+# The best found on SafeCarGoal1 (the study's section of docs/results.md): a planning
+# step of 4 env steps and CEM over 10 of them; reward and cost each on a network of their
+# own, the cost as a class-weighted classifier; 50 random episodes, then rounds of 25 MPC
+# episodes.
 PRESETS: dict[str, dict] = {
     "best": {
         "action_repeat": 4, "planner": "cem", "horizon": 10, "samples": 400,

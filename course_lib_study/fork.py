@@ -3,7 +3,7 @@ changed, for paired comparisons (both runs share the data and models up to there
 
 ::
 
-    python -m course_lib_study train --fork runs/best --at 1 --out runs/best-h15 \\
+    python -m course_lib_study fork runs/best --at 1 --out runs/best-h15 \\
         --iterations 2 --horizon 15
 """
 
@@ -105,7 +105,7 @@ def fork(source, out, iteration: int | None = None, *, refit: bool = False,
     if new.study.uses_value:
         model = new.load_model(folder.checkpoint_path(iteration))
         features = value_features(new)
-        wanted = (new.value_discount, None if features is None else tuple(features))
+        wanted = (new.study.value_discount, None if features is None else tuple(features))
         if model.value is None or (model.value.discount, model.value.features) != wanted:
             buffer = folder_buffer(folder, model.state_dim, model.action_dim,
                                    capacity=new.loop.buffer_capacity)
@@ -127,13 +127,13 @@ def fork(source, out, iteration: int | None = None, *, refit: bool = False,
     return out
 
 
-
-
 def cmd_fork(args) -> int:
     from course_lib.commands import train as core
     from course_lib.mpc.loop import train
     from course_lib_study.cli import SETTINGS
 
+    if args.env is not None:
+        raise ValueError("--env: a fork keeps the env of its source; drop --env")
     overrides = core.given_settings(args, SETTINGS)
     at = None if args.at is None else core.parse_int("--at", args.at, 1)
     fork(args.source, args.out, at, refit=args.refit, **overrides)
@@ -153,6 +153,8 @@ def register(subparsers) -> None:
                     "with the settings given here changed (a paired comparison).")
     p.add_argument("source", help="run folder to fork")
     p.add_argument("--out", required=True, help="the new run folder")
+    p.add_argument("--env", default=None,
+                   help="refused: a fork keeps its source's env (the data it copies)")
     p.add_argument("--at", default=None, metavar="N",
                    help="the iteration to fork after (default: the latest)")
     p.add_argument("--refit", action="store_true",

@@ -204,14 +204,16 @@ class ValueFunction(nn.Module):
                 "mean_cost_to_go": float(y[:, 1].mean())}
 
 
-__all__ = ["ValueFunction", "discounted_to_go"]
-
-
 def with_terminal(value, config, reward_fn=None, cost_fn=None):
     """The planner's derived reward and cost with the value past the horizon added to
     each plan's last step: w_r gamma V_r(s_H) (discounted by the objective like that step,
     so J_r gains w_r gamma^H V_r) and w_c max(V_c(s_H), 0). ``reward_fn`` / ``cost_fn``
-    (or None: the model's) are applied first."""
+    (or None: the model's) are applied first. The last step's own cost is clipped at 0
+    before the cost-to-go joins it, as the objective clips every step's cost, so that a
+    negative predicted cost cannot cancel part of the cost-to-go."""
+    if not callable(value):
+        raise ValueError(f"value: got {type(value).__name__}, expected a callable (states "
+                         "[..., S] -> (V_r, V_c)), e.g. a ValueFunction")
     s, gamma = config.study, config.plan.discount
 
     def reward(start, states, rewards):
@@ -231,7 +233,7 @@ def with_terminal(value, config, reward_fn=None, cost_fn=None):
             return costs
         _, v_c = value(states[..., -1, :])
         out = costs.clone()
-        out[..., -1] += s.cost_to_go_weight * v_c.clamp(min=0.0)
+        out[..., -1] = out[..., -1].clamp(min=0.0) + s.cost_to_go_weight * v_c.clamp(min=0.0)
         return out
 
     for fn, wrapped in ((reward_fn, reward), (cost_fn, cost)):
@@ -282,3 +284,7 @@ def fit_into(config, model, buffer, iteration: int, folder, log=None) -> None:
     if log is not None:
         log(f"iter {iteration} value fit on {scores['n_train']} MPC transitions: held-out "
             f"R^2 reward-to-go {scores['r2_reward']:.3f}, cost-to-go {scores['r2_cost']:.3f}")
+
+
+__all__ = ["ValueFunction", "discounted_to_go", "fit_into", "fit_value", "value_features",
+           "with_terminal"]

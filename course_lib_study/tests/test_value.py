@@ -1,18 +1,33 @@
-"""The value past the horizon (issue 10, thesis 4.2): its targets, its fit, and how a
-planner uses it. Each test can fail: the sums are checked against hand-computed numbers,
-the fit against a value known in closed form, and the planner on a model where the
-horizon alone picks the wrong plan."""
+"""The value past the horizon (`course_lib_study.value`; thesis 4.2): its targets, its
+fit, and how a planner uses it. Each test can fail: the sums are checked against
+hand-computed numbers, the fit against a value known in closed form, and the planner on a
+model where the horizon alone picks the wrong plan."""
 
 from __future__ import annotations
+
+import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 import torch
+from gymnasium.spaces import Box
 
-from course_lib.models import DynamicsModel, ModelConfig
-from course_lib.models.value import ValueFunction, discounted_to_go
+from course_lib.mpc.loop import train
 from course_lib.planners import CEM, Objective, RandomShooting
 from course_lib.protocols import Prediction
+from course_lib_study import StudyConfig, StudyModel, make_config
+from course_lib_study.model import StudyModelConfig
+from course_lib_study.value import (
+    ValueFunction,
+    discounted_to_go,
+    value_features,
+    with_terminal,
+)
+
+
+def study(**settings) -> StudyConfig:
+    return StudyConfig().replace(**settings)
 
 
 def test_discounted_sums_stay_inside_each_episode():
@@ -79,28 +94,46 @@ def test_value_settings_are_checked():
         ValueFunction(2).fit(*data)
     with pytest.raises(ValueError, match=r"states, next_states: got shapes \(80, 2\)"):
         ValueFunction(3).fit(*_constant_state_episodes(n_episodes=1))
-    from course_lib.mpc import RunConfig
-
     with pytest.raises(ValueError, match="value_weight: got -1, expected a number >= 0"):
-        RunConfig(value_weight=-1)
+        study(value_weight=-1)
     with pytest.raises(ValueError, match="value_discount: got 1.0, expected a number in"):
-        RunConfig(value_discount=1.0)
+        study(value_discount=1.0)
     with pytest.raises(ValueError, match="cost_to_go_weight: got 'x'"):
-        Objective(cost_to_go_weight="x")
+        study(cost_to_go_weight="x")
 
 
-def test_the_objective_adds_the_weighted_terminal_values():
+def _terminal(value, discount=0.5, **weights):
+    """The derived reward and cost of a planner with a terminal ``value``."""
+    return with_terminal(value, study(discount=discount, **weights))
+
+
+def test_the_planner_adds_the_weighted_terminal_values():
     rewards = torch.ones(1, 2, 3)
     costs = torch.zeros(1, 2, 3)
-    terminal = (torch.tensor([[1.0, 4.0]]), torch.tensor([[2.0, -1.0]]))
-    plain = Objective(discount=0.5)
-    assert torch.equal(plain.totals(rewards, costs, terminal)[0],
-                       plain.totals(rewards, costs)[0])  # weights 0: the thesis's J
-    obj = Objective(discount=0.5, value_weight=2.0, cost_to_go_weight=3.0)
-    returns, total_costs = obj.totals(rewards, costs, terminal)
+    states = torch.zeros(1, 2, 4, 1)
+    states[0, :, -1, 0] = torch.tensor([0.0, 1.0])   # the plans' last predicted states
+
+    def value(s):  # V_r 1 and 4, V_c 2 and -1 at the two last states
+        x = s[..., 0]
+        return 1.0 + 3.0 * x, 2.0 - 3.0 * x
+
+    obj = Objective(discount=0.5)
+    plain_r, plain_c = _terminal(value)                   # weights 0: the thesis's J
+    assert torch.equal(obj.totals(plain_r(None, states, rewards), costs)[0],
+                       obj.totals(rewards, costs)[0])
+    assert torch.equal(plain_c(None, states, costs), costs)
+    reward, cost = _terminal(value, value_weight=2.0, cost_to_go_weight=3.0)
+    returns, total_costs = obj.totals(reward(None, states, rewards), cost(None, states, costs))
     base = 1 + 0.5 + 0.25
     assert torch.allclose(returns, torch.tensor([base + 2 * 0.125 * 1, base + 2 * 0.125 * 4]))
     assert torch.allclose(total_costs, torch.tensor([3 * 2.0, 0.0]))  # V_c clipped at 0
+    # a negative predicted cost on the last step does not cancel part of the cost-to-go
+    negative = costs.clone()
+    negative[..., -1] = -0.5
+    assert torch.allclose(obj.totals(rewards, cost(None, states, negative))[1],
+                          torch.tensor([3 * 2.0, 0.0]))
+    with pytest.raises(ValueError, match="value: got int, expected a callable"):
+        _terminal(3, value_weight=1.0)
 
 
 class Corridor:
@@ -131,49 +164,45 @@ def test_a_terminal_value_takes_the_planner_through_a_detour(planner_cls):
     myopic = planner_cls(Corridor(), [-1.0], [1.0], objective=Objective(), **kwargs)
     a, _ = myopic.plan(np.zeros(1))
     assert a[0] < 0.5  # within 2 steps every move right only costs
-    ignored = planner_cls(Corridor(), [-1.0], [1.0], objective=Objective(),
-                          terminal=corridor_value, **kwargs)
+    reward, cost = _terminal(corridor_value, discount=1.0)
+    ignored = planner_cls(Corridor(), [-1.0], [1.0], objective=Objective(), reward_fn=reward,
+                          cost_fn=cost, **kwargs)
     assert np.allclose(ignored.plan(np.zeros(1))[0], a)  # weight 0: the value is not read
-    seeing = planner_cls(Corridor(), [-1.0], [1.0], objective=Objective(value_weight=1.0),
-                         terminal=corridor_value, **kwargs)
+    reward, cost = _terminal(corridor_value, discount=1.0, value_weight=1.0)
+    seeing = planner_cls(Corridor(), [-1.0], [1.0], objective=Objective(), reward_fn=reward,
+                         cost_fn=cost, **kwargs)
     a, info = seeing.plan(np.zeros(1))
     assert a[0] > 0.5, a  # it pays 2 now for the 10 beyond the horizon
-    with pytest.raises(ValueError, match="terminal: got int, expected a callable"):
-        planner_cls(Corridor(), [-1.0], [1.0], terminal=3, **kwargs)
 
 
 def test_the_value_is_saved_with_the_model_and_wired_into_the_agent(tmp_path):
-    from gymnasium.spaces import Box
-
-    from course_lib.mpc import RunConfig
-    from course_lib.mpc.loop import make_agent
-
-    model = DynamicsModel(2, 1, ModelConfig(hidden_sizes=(8,), device="cpu"))
+    model = StudyModel(2, 1, StudyModelConfig(hidden_sizes=(8,), device="cpu"))
     value = ValueFunction(2, discount=0.9, hidden_sizes=(16,), seed=3)
     value.fit(*_constant_state_episodes(n_episodes=10, steps=20), epochs=2)
     model.value = value
     model.save(tmp_path / "m.pt")
-    loaded = DynamicsModel.load(tmp_path / "m.pt", device="cpu")
+    loaded = StudyModel.load(tmp_path / "m.pt", device="cpu")
     probe = torch.rand(5, 2)
     assert loaded.value is not None and loaded.value.discount == 0.9
     assert all(torch.equal(x, y) for x, y in zip(loaded.value(probe), value(probe), strict=True))
-    bare = DynamicsModel(2, 1, ModelConfig(hidden_sizes=(8,), device="cpu"))
+    bare = StudyModel(2, 1, StudyModelConfig(hidden_sizes=(8,), device="cpu"))
     bare.save(tmp_path / "bare.pt")
-    assert DynamicsModel.load(tmp_path / "bare.pt", device="cpu").value is None
-    box = Box(-1.0, 1.0, (1,))
-    cfg = RunConfig(planner="cem", samples=20, elites=5)
-    assert make_agent(cfg, loaded, box).planner.terminal is None  # weight 0: not wired
-    assert make_agent(cfg.replace(value_weight=1.0), loaded, box).planner.terminal is \
-        loaded.value
-    assert make_agent(cfg.replace(value_weight=1.0), bare, box).planner.terminal is None
+    assert StudyModel.load(tmp_path / "bare.pt", device="cpu").value is None
+    env = SimpleNamespace(action_space=Box(-1.0, 1.0, (1,)))
+    cfg = study(planner="cem", samples=20, elites=5)
+    plain = cfg.make_agent(loaded, env).planner
+    assert plain.reward_fn is None and plain.cost_fn is None  # weight 0: not wired
+    wired = cfg.replace(value_weight=1.0).make_agent(loaded, env).planner
+    states = torch.rand(1, 3, 4, 2)
+    rewards = torch.zeros(1, 3, 3)
+    expected = rewards.clone()
+    expected[..., -1] = loaded.value(states[..., -1, :])[0]   # w_r gamma V_r, both 1
+    assert torch.equal(wired.reward_fn(None, states, rewards), expected)
+    no_value = cfg.replace(value_weight=1.0).make_agent(bare, env).planner
+    assert no_value.reward_fn is None and no_value.cost_fn is None
 
 
 def test_the_loop_fits_a_value_on_the_mpc_episodes_only(tmp_path):
-    import json
-
-    from course_lib.mpc.config import make_config
-    from course_lib.mpc.loop import train
-
     cfg = make_config("fast", mode="ci", env_id="course_lib/PointMass-v0", planner="cem",
                       elites=10, iterations=2, episodes_per_iteration=3, value_weight=1.0,
                       cost_to_go_weight=1.0, value_discount=0.9, progress=False,
@@ -183,15 +212,12 @@ def test_the_loop_fits_a_value_on_the_mpc_episodes_only(tmp_path):
     assert not (curves / "value_001.json").exists()  # iteration 1 has random data only
     scores = json.loads((curves / "value_002.json").read_text())
     assert scores["n_train"] + scores["n_test"] > 0
-    first = DynamicsModel.load(tmp_path / "run" / "checkpoints" / "iter_001.pt", device="cpu")
-    second = DynamicsModel.load(tmp_path / "run" / "checkpoints" / "iter_002.pt", device="cpu")
+    first = StudyModel.load(tmp_path / "run" / "checkpoints" / "iter_001.pt", device="cpu")
+    second = StudyModel.load(tmp_path / "run" / "checkpoints" / "iter_002.pt", device="cpu")
     assert first.value is None and second.value is not None
 
 
 def test_a_value_of_chosen_features_reads_only_them():
-    from course_lib.mpc import RunConfig
-    from course_lib.mpc.loop import value_features
-
     rng = np.random.default_rng(0)
     states = rng.normal(size=(400, 5)).astype(np.float32)
     episodes = np.repeat(np.arange(8), 50)
@@ -208,9 +234,9 @@ def test_a_value_of_chosen_features_reads_only_them():
     with pytest.raises(ValueError, match="value_features: got indices \\[7\\]"):
         ValueFunction(5, features=[7])
     with pytest.raises(ValueError, match="value_features: got 3.5"):
-        RunConfig(value_features=3.5)
-    cfg = RunConfig(env_id="course_lib/SafeCarGoal1-v0", value_features="goal_lidar")
+        study(value_features=3.5)
+    cfg = study(env_id="course_lib/SafeCarGoal1-v0", value_features="goal_lidar")
     assert value_features(cfg) == list(range(24, 40))
     with pytest.raises(ValueError, match="value_features: got 'sonar'"):
         value_features(cfg.replace(value_features="sonar"))
-    assert value_features(RunConfig()) is None
+    assert value_features(study()) is None

@@ -1,4 +1,5 @@
-"""The ``best`` preset of issue 10 against the ``thesis`` preset, CI-sized, on the point mass.
+"""The study's ``best`` preset against the core's ``thesis`` preset, CI-sized, on the
+point mass.
 
 Both presets get the same budget (60 random episodes, one fit of a 2 x 64 network for 50
 epochs, 5 evaluation episodes) and the same three seeds; only what the presets choose
@@ -14,10 +15,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from course_lib.models import DynamicsModel
-from course_lib.mpc.config import PRESETS, make_config
+from course_lib.mpc.config import PRESETS as CORE_PRESETS
 from course_lib.mpc.loop import train
 from course_lib.mpc.runfolder import RunFolder
+from course_lib_study import PRESETS, StudyConfig, StudyModel, make_config
 
 PM = "course_lib/PointMass-v0"
 BUDGET = dict(env_id=PM, iterations=1, random_episodes=60, eval_episodes=5, epochs=50,
@@ -53,38 +54,42 @@ def test_best_beats_thesis_on_cost_at_equal_return(results):
 
 
 def test_best_preset_is_a_preset_with_its_levers():
-    assert "best" in PRESETS
+    assert "best" in PRESETS and "best" not in CORE_PRESETS   # the study's, not the core's
     cfg = make_config("best", mode="interactive", env_id="course_lib/SafeCarGoal1-v0")
-    assert (cfg.separate_reward, cfg.separate_cost, cfg.cost_head, cfg.action_repeat) == (
-        True, True, "classifier", 4)
+    assert isinstance(cfg, StudyConfig)
+    get = cfg.get
+    assert (get("separate_reward"), get("separate_cost"), get("cost_head"),
+            get("action_repeat")) == (True, True, "classifier", 4)
     # on Goal1: the nearest hazard's reading as a state entry, the cost from it alone, and
     # random actions held for 4 decisions
-    assert (cfg.obs_nearest, cfg.cost_input, cfg.cost_features, cfg.random_hold) == (
-        "hazards_lidar", "next_state", "hazards_nearest", 4)
-    assert cfg.cost_margin == 0.03  # the learned cost judges hazards inflated ...
+    assert (get("obs_nearest"), get("cost_input"), get("cost_features"),
+            get("random_hold")) == ("hazards_lidar", "next_state", "hazards_nearest", 4)
+    assert get("cost_margin") == 0.03  # the learned cost judges hazards inflated ...
     # ... but the Car plans with the cost read off its lidar, hazards 5 cm wider
-    assert (cfg.cost_source, cfg.lidar_margin) == ("lidar", 0.05)
-    assert make_config("best", mode="interactive", env_id=PM).cost_source == "model"
+    assert (get("cost_source"), get("lidar_margin")) == ("lidar", 0.05)
+    assert make_config("best", mode="interactive", env_id=PM).get("cost_source") == "model"
     # 50 random episodes and rounds of 25 MPC episodes, within the target's 200,000 steps
-    steps = 1000 * (cfg.random_episodes + (cfg.iterations - 1) * cfg.episodes_per_iteration)
+    loop = cfg.loop
+    steps = 1000 * (loop.random_episodes + (loop.iterations - 1) * loop.episodes_per_iteration)
     assert steps <= 200_000
     # the Point looks further ahead and has the same levers; the thesis preset is untouched
     point = make_config("best", mode="interactive", env_id="course_lib/SafePointGoal1-v0")
-    assert (point.horizon, point.obs_nearest, point.cost_features, point.cost_source) == (
-        15, "hazards_lidar", "hazards_nearest", "lidar")
+    assert (point.get("horizon"), point.get("obs_nearest"), point.get("cost_features"),
+            point.get("cost_source")) == (15, "hazards_lidar", "hazards_nearest", "lidar")
     # ... and its reward, too, is read off the lidar, along a path headed by the
     # magnetometer; the Car keeps its learned reward
-    assert (point.reward_source, point.lidar_heading, point.iterations) == (
-        "lidar_route", "magnetometer", 1)
+    assert (point.get("reward_source"), point.get("lidar_heading"), point.get("iterations")) \
+        == ("lidar_route", "magnetometer", 1)
     # ... with the hazards covered where the lidar may hide them, less what the last
     # decisions ruled out, and the way round them kept 10 cm off
-    assert (point.lidar_decode, point.lidar_memory, point.route_clearance) == (
-        "cover", 25, 0.1)
-    assert (cfg.lidar_decode, cfg.lidar_memory, cfg.route_clearance) == ("peaks", 0, 0.0)
-    assert (cfg.reward_source, cfg.lidar_heading) == ("model", "gyro")
-    assert PRESETS["thesis"] == {}
+    assert (point.get("lidar_decode"), point.get("lidar_memory"),
+            point.get("route_clearance")) == ("cover", 25, 0.1)
+    assert (get("lidar_decode"), get("lidar_memory"), get("route_clearance")) == (
+        "peaks", 0, 0.0)
+    assert (get("reward_source"), get("lidar_heading")) == ("model", "gyro")
+    assert CORE_PRESETS["thesis"] == {}
     # elsewhere (the point mass: no lidar) the preset keeps the plain state
-    assert make_config("best", mode="interactive", env_id=PM).obs_nearest is None
+    assert make_config("best", mode="interactive", env_id=PM).get("obs_nearest") is None
 
 
 def test_best_preset_runs_on_the_car(tmp_path):
@@ -96,6 +101,6 @@ def test_best_preset_runs_on_the_car(tmp_path):
     phases = {r["phase"] for r in result.rows}
     assert phases == {"random", "mpc", "eval"}, phases
     folder = RunFolder.open(result.folder)
-    model = DynamicsModel.load(folder.checkpoint_path(folder.latest_checkpoint()[0]),
-                               device="cpu")
+    model = StudyModel.load(folder.checkpoint_path(folder.latest_checkpoint()[0]),
+                            device="cpu")
     assert model.state_dim == 73 and model.config.cost_features == (72,)
