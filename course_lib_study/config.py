@@ -159,6 +159,7 @@ class StudyConfig(RunConfig):
     GROUPS: typing.ClassVar[dict[str, type]] = {"loop": LoopConfig, "plan": StudyPlanConfig,
                                                 "model": ModelConfig, "study": StudyLevers}
     KIND: typing.ClassVar[str] = "course_lib_study"
+    READS: typing.ClassVar[tuple] = ("course_lib_study", "course_lib")  # a core run: no levers
     LEGACY: typing.ClassVar[dict] = {}
     model_class: typing.ClassVar[type] = StudyModel
 
@@ -261,12 +262,12 @@ class StudyConfig(RunConfig):
                       lookahead=self.study.shield_lookahead, low=space.low, high=space.high,
                       seed=self.seed)
 
-    def after_fit(self, model, buffer, iteration: int, folder, log) -> None:
+    def after_fit(self, model, buffer, iteration: int, folder, env, log) -> None:
         """With a value past the horizon, fit it on the MPC episodes so far."""
         if self.study.uses_value:
             from course_lib_study.value import fit_into
 
-            fit_into(self, model, buffer, iteration, folder, log)
+            fit_into(self, model, buffer, iteration, folder, env, log)
 
 
 # The best found on SafeCarGoal1 (the study's section of docs/results.md): a planning

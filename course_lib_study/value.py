@@ -269,7 +269,7 @@ def fit_value(data, state_dim: int, discount: float, seed: int = 0, device="cpu"
     return value, scores
 
 
-def fit_into(config, model, buffer, iteration: int, folder, log=None) -> None:
+def fit_into(config, model, buffer, iteration: int, folder, env=None, log=None) -> None:
     """After a loop's fit: fit the value on the MPC episodes so far into ``model.value``
     and keep its scores in the run folder (``curves/value_NNN.json``)."""
     from course_lib.mpc.runfolder import atomic_write_json
@@ -277,7 +277,7 @@ def fit_into(config, model, buffer, iteration: int, folder, log=None) -> None:
     model.value, scores = fit_value(buffer.arrays(), model.state_dim,
                                     config.study.value_discount,
                                     seed=config.seed * 1000 + iteration, device=model.device,
-                                    features=value_features(config))
+                                    features=value_features(config, env))
     if scores is None:
         return
     atomic_write_json(folder.path / "curves" / f"value_{iteration:03d}.json", scores)

@@ -142,6 +142,7 @@ class RunConfig:
     GROUPS: typing.ClassVar[dict[str, type]] = {"loop": LoopConfig, "plan": PlanConfig,
                                                 "model": ModelConfig}
     KIND: typing.ClassVar[str] = "course_lib"   # which package's config a file holds
+    READS: typing.ClassVar[tuple] = ("course_lib",)  # the kinds `from_dict` takes
 
     def __post_init__(self) -> None:
         for name, kind in self.GROUPS.items():
@@ -220,7 +221,7 @@ class RunConfig:
             raise ValueError(f"config: got {type(data).__name__}, expected a JSON object")
         data = dict(data)
         kind = data.pop("kind", None)
-        if kind is not None and kind != cls.KIND:
+        if kind is not None and kind not in cls.READS:
             raise ValueError(f"config: made by {kind!r}, not {cls.KIND!r}; run it with "
                              f"python -m {kind} (its own config class)")
         flat = migrate_flat(data, cls.LEGACY)
@@ -271,7 +272,7 @@ class RunConfig:
 
         return RandomAgent(env.action_space)
 
-    def after_fit(self, model, buffer, iteration: int, folder, log) -> None:
+    def after_fit(self, model, buffer, iteration: int, folder, env, log) -> None:
         """Called after each fit, before the checkpoint is saved (nothing in the core)."""
 
 

@@ -162,7 +162,7 @@ class Session:
         curve = model.fit(data, epochs=cfg.model.epochs, warm_start=loop.warm_start,
                           progress=cfg.progress, seed=cfg.seed * 1000 + iteration)
         self.folder.save_curve(iteration, curve.to_dict())
-        cfg.after_fit(model, buffer, iteration, self.folder,
+        cfg.after_fit(model, buffer, iteration, self.folder, self.env,
                       (lambda line: _write(line, self.log)) if cfg.verbose else None)
         model.save(self.folder.checkpoint_path(iteration))
         self.model, self.model_iteration = model, iteration
