@@ -14,8 +14,7 @@ from course_lib_study.config import StudyConfig, all_presets, make_config
 SETTINGS = core.Settings(StudyConfig, all_presets(), make_config)
 
 # Modules that add commands of the study, each with ``register(subparsers)``.
-COMMAND_MODULES = ["course_lib_study.fork", "course_lib_study.reports.cli",
-                   "course_lib_study.scripts"]
+COMMAND_MODULES = ["course_lib_study.fork", "course_lib_study.reports.cli"]
 
 
 def build_parser() -> argparse.ArgumentParser:

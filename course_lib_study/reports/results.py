@@ -1,4 +1,4 @@
-"""The thesis's chapter 3 results from the package's own runs (thesis 3.5; issue 7).
+"""The thesis's chapter 3 results from the package's own runs (thesis 3.5).
 
 Each figure is one call on saved run folders (config.json, progress.csv, curves/), so
 docs/results.md can be rebuilt from docs/runs/ without rerunning anything:
@@ -31,8 +31,8 @@ PHASE_RANDOM, PHASE_EVAL = "random", "eval"
 
 def final_episodes(run) -> tuple[int, list[dict]]:
     """The last evaluated iteration of a run and its evaluation episodes: the loop's own,
-    plus those of ``evaluation.json`` (``course_lib evaluate``: the final model again, on
-    new seeds) when it is of the same iteration."""
+    plus those of ``evaluation.json`` (the ``evaluate`` command: the final model again,
+    on new seeds) when it is of the same iteration."""
     evals = [r for r in read_progress(run) if r.get("phase") == PHASE_EVAL]
     if not evals:
         raise ValueError(f"run: {run} has no evaluation episodes")

@@ -1,19 +1,26 @@
-"""Build docs/results.md from saved run folders, without rerunning anything (issue 7).
+"""docs/results.md from saved run folders, without rerunning anything.
 
 The page is generated: its table, ratios and figures come from the runs in ``runs_dir``
-(``car_<planner>_s<seed>``, ``car_rs_alg3_s<seed>``, ``trpo_s<seed>`` and ``lr_sweep.json``),
-and it records the commit and the commands that made them. `collect` copies the small files
-of finished runs (config, progress, curves, summary; not checkpoints) into docs/runs/.
+(``car_<planner>_s<seed>``, ``car_rs_alg3_s<seed>``, ``trpo_s<seed>`` and
+``lr_sweep.json``; the study's under ``study/``, `course_lib_study.reports.study_page`),
+and it records the commit and the commands that made them. `collect` copies the small
+files of finished runs (config, progress, curves, summary; not checkpoints) into
+docs/runs/. ``python -m course_lib_study page`` (`course_lib_study.reports.cli`) runs it.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
 from pathlib import Path
 
-from course_lib.results import (
+import numpy as np
+
+from course_lib.mpc.plots import plot_learning_curves
+from course_lib.mpc.runfolder import atomic_write_text
+from course_lib_study.reports.results import (
     fig_lr_sweep,
     fig_mpc_vs_trpo,
     fig_trpo,
@@ -22,15 +29,21 @@ from course_lib.results import (
     random_episodes,
     results_table,
     save_figure,
+    steps_to_reach,
     trpo_window,
 )
-
-from course_lib.mpc.plots import plot_learning_curves
-from course_lib.mpc.runfolder import atomic_write_text
+from course_lib_study.reports.runs import flat_settings, run_config
+from course_lib_study.reports.study_page import study_section
 
 PLANNER_NAMES = {"rs": "MPC-RS", "cem": "MPC-CEM", "rce": "MPC robust CEM"}
 KEEP = ("config.json", "progress.csv", "summary.json", "evaluation.json", "fork.json",
         "versions.json")
+# The shell scripts that made the page's runs, quoted at its end.
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+COMMAND_SCRIPTS = ("results_runs.sh", "results_extra.sh", "study_runs.sh", "study_levers.sh")
+# The line of the page that names the commit it was built at (the one line that may
+# differ between two builds of the same runs).
+COMMIT_MARK = "at commit `"
 
 
 def collect(src_root, dst_root) -> list[Path]:
@@ -57,27 +70,38 @@ def _runs(root: Path, pattern: str) -> list[Path]:
                   if p.is_dir() and rx.fullmatch(p.name) and (p / "progress.csv").exists())
 
 
-def _commit() -> str:
+def _commit(where: Path) -> str:
+    """The short commit of the repository that holds ``where`` ("unknown" outside one)."""
+    while not where.exists():
+        where = where.parent
     try:
         return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, check=True).stdout.strip()
+                              text=True, check=True, cwd=where).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
 
 
-COMMAND_SCRIPTS = ("results_runs.sh", "results_extra.sh", "study_runs.sh", "study_levers.sh")
-
-
-def page_commands(repo_root) -> str:
-    """The scripts that made the page's runs (quoted at its end), from ``repo_root``."""
-    scripts = Path(repo_root) / "scripts"
+def page_commands(scripts_dir=SCRIPTS) -> str:
+    """The scripts that made the page's runs (quoted at its end)."""
+    scripts = Path(scripts_dir)
     return "\n".join((scripts / name).read_text() for name in COMMAND_SCRIPTS
                      if (scripts / name).exists())
 
 
 def build_page(runs_dir, out_md, figures_dir, commands: str = "") -> Path:
     """Write the results page from the runs in ``runs_dir``; returns its path."""
-    root, out_md, figs = Path(runs_dir), Path(out_md), Path(figures_dir)
+    out_md = Path(out_md)
+    atomic_write_text(out_md, page_text(runs_dir, out_md, figures_dir, commands))
+    return out_md
+
+
+def page_text(runs_dir, page, figures_dir, commands: str = "", *,
+              save_figures_in=None) -> str:
+    """The results page for the path ``page`` (links are relative to its folder), from
+    the runs in ``runs_dir``, its figures saved in ``figures_dir`` (or, to check a page
+    without touching its figures, in ``save_figures_in`` under the same names)."""
+    root, out_md, figs = Path(runs_dir), Path(page), Path(figures_dir)
+    saved = Path(save_figures_in) if save_figures_in is not None else figs
     methods = {label: _runs(root, rf"car_{key}_s\d+") for key, label in PLANNER_NAMES.items()}
     methods["MPC-RS, thesis preset"] = _runs(root, r"car_thesis_rs_s\d+")
     # Only finished runs (summary.json is written last): a run in progress would enter the
@@ -87,12 +111,19 @@ def build_page(runs_dir, out_md, figures_dir, commands: str = "") -> Path:
     all_mpc = [r for runs in methods.values() for r in runs]
     trpo = _runs(root, r"trpo_s\d+")
     alg3 = _runs(root, r"car_rs_alg3_s\d+")
-    rel = lambda p: Path(p).relative_to(out_md.parent).as_posix()  # noqa: E731
+
+    def rel(p) -> str:  # a path as the page links it
+        return Path(os.path.relpath(Path(p).resolve(), out_md.parent.resolve())).as_posix()
+
+    def figure(fig, name) -> str:
+        save_figure(fig, saved / name)
+        return rel(figs / name)
+
     parts = ["# Results: MPC with a learned model against TRPO on SafeCarGoal1 (thesis 3.5)",
              "",
-             f"Generated by `python scripts/build_results.py` from the runs in `docs/{rel(root)}/` "
-             f"at commit `{_commit()}`. Nothing here is typed in by hand: rerun the commands "
-             "below and rebuild to check it.", ""]
+             f"Generated by `python -m course_lib_study page` from the runs in "
+             f"`docs/{rel(root)}/` {COMMIT_MARK}{_commit(out_md.parent)}`. Nothing here is "
+             "typed in by hand: rerun the commands below and rebuild to check it.", ""]
     parts += ["## Final evaluation", "",
               "MPC rows: mean ± standard deviation over seeds of each seed's mean over its last "
               "iteration's 1000-step evaluation episodes (the loop's own, plus those of "
@@ -105,7 +136,7 @@ def build_page(runs_dir, out_md, figures_dir, commands: str = "") -> Path:
     parts += _target_lines(methods, all_mpc)
     probes = [r for r in _runs(root, r"probe_.+") if (r / "summary.json").exists()]
     if probes:
-        parts += ["### Probes beyond the presets (issue 10's levers; single seeds)", "",
+        parts += ["### Probes beyond the presets (the study's levers; single seeds)", "",
                   _probe_table(probes), ""]
     if trpo:
         t = trpo_window(trpo[0])
@@ -113,7 +144,7 @@ def build_page(runs_dir, out_md, figures_dir, commands: str = "") -> Path:
                   f"{t['env_steps']:,} env steps: return {t['ep_return']:.2f}, cost "
                   f"{t['ep_cost']:.2f}, goals {t['goals']:.2f} per episode.", ""]
         parts += _efficiency(methods, trpo[0])
-    parts += _figures(methods, trpo, alg3, root, figs, rel)
+    parts += _figures(methods, trpo, alg3, root, figure)
     parts += ["## How each source's setting differs", "",
               "* The thesis: Safety Gym CarGoal1 on MuJoCo 2.0, its 89-entry state, 3 x 500 network, "
               "200 episodes per iteration, 50 evaluation episodes. Here: the course's re-creation "
@@ -121,14 +152,11 @@ def build_page(runs_dir, out_md, figures_dir, commands: str = "") -> Path:
               "(see the commands), and a handful of evaluation episodes, so the spread is large.",
               "* OmniSafe's model-based numbers come after 1e6 steps with an ensemble of 5, action "
               "repeat 5 and a cost computed from hand-picked hazard coordinates; its TRPO after "
-              "1e7 steps (specs/anchors.md). Ours learn the cost from the lidar observation.", ""]
-    from course_lib.study_page import study_section
-
+              "1e7 steps (docs/goal1.md, \"Reference numbers\"). Ours learn the cost from the lidar observation.", ""]
     parts += study_section(root / "study", baseline_runs=probes)
     if commands:
         parts += ["## Commands that made the runs", "", "```bash", commands.strip(), "```", ""]
-    atomic_write_text(out_md, "\n".join(parts) + "\n")
-    return out_md
+    return "\n".join(parts) + "\n"
 
 
 PROBE_KEYS = ("action_repeat", "planner", "horizon", "samples", "cem_iterations", "elites",
@@ -139,8 +167,8 @@ def _probe_table(runs) -> str:
     lines = ["| run | settings | env steps | return | cost | goals | episodes |",
              "|---|---|---|---|---|---|---|"]
     for run in runs:
-        cfg = load_json(run / "config.json")
-        settings = ", ".join(f"{k}={cfg[k]}" for k in PROBE_KEYS if k in cfg)
+        cfg = flat_settings(run_config(run))
+        settings = ", ".join(f"{k}={cfg[k]}" for k in PROBE_KEYS)
         f = final_eval(run)
         lines.append(f"| {run.name} | {settings} | {f['env_steps']:,} | {f['ep_return']:.2f} | "
                      f"{f['ep_cost']:.2f} | {f['goals']:.2f} | {f['episodes']} |")
@@ -148,10 +176,8 @@ def _probe_table(runs) -> str:
 
 
 def _target_lines(methods, all_mpc) -> list[str]:
-    """The fast-preset target of issue 7, checked against the table, and what the
-    thesis-preset row is."""
-    import numpy as np
-
+    """The fast preset's target (at least 2 goals per episode at no more than half the
+    random actions' cost), checked against the table, and what the thesis-preset row is."""
     out = []
     rs = methods.get("MPC-RS") or []
     rnd = [r for run in all_mpc for r in random_episodes(run)]
@@ -164,12 +190,12 @@ def _target_lines(methods, all_mpc) -> list[str]:
                 f"half the random cost, {rnd_cost / 2:.1f}): {'met' if met else 'not met'}; it "
                 f"reaches {goals:.2f} goals at cost {cost:.1f}.", ""]
     for run in methods.get("MPC-RS, thesis preset") or []:
-        cfg = load_json(run / "config.json")
+        cfg = run_config(run)
         f = final_eval(run)
-        out += [f"The thesis-preset row ({run.name}) is {cfg['iterations']} iteration(s) of "
-                f"{cfg['random_episodes']} random episodes and a {'x'.join(map(str, cfg['hidden_sizes']))} "
-                f"network trained for {cfg['epochs']} epochs, evaluated over {f['episodes']} episodes.",
-                ""]
+        out += [f"The thesis-preset row ({run.name}) is {cfg.loop.iterations} iteration(s) of "
+                f"{cfg.loop.random_episodes} random episodes and a "
+                f"{'x'.join(map(str, cfg.model.hidden_sizes))} network trained for "
+                f"{cfg.model.epochs} epochs, evaluated over {f['episodes']} episodes.", ""]
     return out
 
 
@@ -187,7 +213,6 @@ def _efficiency(methods, trpo_run) -> list[str]:
         return []
     finals = [final_eval(r) for r in rs]
     target = sum(f["ep_return"] for f in finals) / len(finals)
-    from course_lib.results import steps_to_reach
     reached = steps_to_reach(trpo_run, "ep_return", target)
     mpc_steps = max(f["env_steps"] for f in finals)
     if reached is None:
@@ -200,33 +225,48 @@ def _efficiency(methods, trpo_run) -> list[str]:
     return [text, ""]
 
 
-def _figures(methods, trpo, alg3, root: Path, figs: Path, rel) -> list[str]:
+def _figures(methods, trpo, alg3, root: Path, figure) -> list[str]:
+    """The figures' part of the page; ``figure(fig, name)`` saves one and gives its link."""
     out = ["## Figures", ""]
     if trpo:
-        p = save_figure(fig_trpo(trpo[0]), figs / "fig21_22_trpo.png")
-        out += ["Fig. 21-22: TRPO's return and cost against env steps.", "", f"![]({rel(p)})", ""]
+        link = figure(fig_trpo(trpo[0]), "fig21_22_trpo.png")
+        out += ["Fig. 21-22: TRPO's return and cost against env steps.", "", f"![]({link})", ""]
     if alg3:
-        p = save_figure(plot_learning_curves(alg3[0], "Without the replay buffer (Algorithm 3)"),
-                        figs / "fig23_no_replay_buffer.png")
+        link = figure(plot_learning_curves(alg3[0], "Without the replay buffer (Algorithm 3)"),
+                      "fig23_no_replay_buffer.png")
         out += ["Fig. 23: loss curves without the replay buffer: each iteration trains on the "
-                "newest data only.", "", f"![]({rel(p)})", ""]
+                "newest data only.", "", f"![]({link})", ""]
     rs = methods.get("MPC-RS") or []
     if rs:
-        p = save_figure(plot_learning_curves(rs[0], "With the replay buffer (Algorithm 4)"),
-                        figs / "fig26_replay_buffer.png")
-        out += ["Fig. 26: loss curves with the replay buffer.", "", f"![]({rel(p)})", ""]
+        link = figure(plot_learning_curves(rs[0], "With the replay buffer (Algorithm 4)"),
+                      "fig26_replay_buffer.png")
+        out += ["Fig. 26: loss curves with the replay buffer.", "", f"![]({link})", ""]
     if (root / "lr_sweep.json").exists():
         curves = {float(k): v for k, v in load_json(root / "lr_sweep.json")["curves"].items()}
-        p = save_figure(fig_lr_sweep(curves), figs / "fig24_25_lr_sweep.png")
+        link = figure(fig_lr_sweep(curves), "fig24_25_lr_sweep.png")
         out += ["Fig. 24-25: the same network and data at several learning rates.", "",
-                f"![]({rel(p)})", ""]
+                f"![]({link})", ""]
     if rs:
-        p = save_figure(fig_mpc_vs_trpo(rs[0], trpo[0] if trpo else None,
-                                        title="MPC-RS: return and cost over episodes"),
-                        figs / "fig27_28_mpc_rs.png")
+        link = figure(fig_mpc_vs_trpo(rs[0], trpo[0] if trpo else None,
+                                      title="MPC-RS: return and cost over episodes"),
+                      "fig27_28_mpc_rs.png")
         out += ["Fig. 27-28: MPC-RS return and cost over episodes; dashed: TRPO at convergence.",
-                "", f"![]({rel(p)})", ""]
+                "", f"![]({link})", ""]
     return out
 
 
-__all__ = ["build_page", "collect", "random_episodes"]
+def page_differences(page, text: str) -> list[str]:
+    """A unified diff of the page ``page`` against ``text``, less the line that names the
+    commit (empty when they agree)."""
+    import difflib
+
+    def lines(t):
+        return [x for x in t.splitlines() if COMMIT_MARK not in x]
+
+    old = Path(page).read_text() if Path(page).exists() else ""
+    return list(difflib.unified_diff(lines(old), lines(text), str(page), "rebuilt",
+                                     lineterm=""))
+
+
+__all__ = ["build_page", "collect", "page_commands", "page_differences", "page_text",
+           "random_episodes"]

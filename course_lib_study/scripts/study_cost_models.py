@@ -1,13 +1,14 @@
-"""Which cost model sees the hazards the planner drives into? (issue 10's on-policy cost gap)
+"""Which cost model sees the hazards the planner drives into? (the on-policy cost gap)
 
 Every variant is trained on the same random-action data (iteration 1 of a run folder) and
 tested twice: on held-out random data (the test split of the fit) and on the planner's own
 trajectories (that run's MPC episodes of iteration 2, which no variant has seen). Recall
 and precision at probability 0.5, and the mean predicted probability on the unsafe steps.
 For the next-state variants the cost net g is also applied to the true next state, which
-separates g's own error from the dynamics model's.
+separates g's own error from the dynamics model's. The results are the study page's
+"Which cost model sees the hazards" table (docs/results.md).
 
-    .venv/bin/python scripts/study_cost_models.py runs/study/car_heads_s0 \\
+    python -m course_lib_study.scripts.study_cost_models runs/study/car_heads_s0 \\
         --out docs/runs/study/cost_models.json          # about 3 minutes on one core
 """
 
@@ -22,10 +23,12 @@ import numpy as np
 import torch
 
 import course_lib
-from course_lib.models import DynamicsModel, ModelConfig, ReplayBuffer
+from course_lib.models import ReplayBuffer
 from course_lib.models.data import split_by_episode, split_indices
 from course_lib.models.training import as_transitions
 from course_lib.mpc.runfolder import RunFolder, atomic_write_json
+from course_lib_study.model import StudyModel, StudyModelConfig
+from course_lib_study.scripts.shared import open_run
 
 
 def variants(lidar: tuple[int, ...], motion: tuple[int, ...], nearest: int) -> dict[str, dict]:
@@ -92,8 +95,10 @@ def scores(pred: np.ndarray, cost: np.ndarray) -> dict:
             "mean_p_unsafe": float(pred[unsafe].mean()) if unsafe.any() else 0.0}
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m course_lib_study.scripts.study_cost_models",
+                                description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run")
     p.add_argument("--out", required=True)
     p.add_argument("--epochs", type=int, default=20)
@@ -103,12 +108,11 @@ def main() -> None:
                    "scores as heldout_random_episodes next to the row split's")
     p.add_argument("--only", nargs="*", default=None, help="variants whose name holds one "
                    "of these words (default: all)")
-    args = p.parse_args()
+    args = p.parse_args(argv)
     torch.set_num_threads(1)
-    folder = RunFolder.open(args.run)
-    cfg = folder.config()
-    if cfg.obs_nearest:
-        raise ValueError(f"run: {args.run} was run with obs_nearest={cfg.obs_nearest!r}; "
+    folder, cfg = open_run(args.run)
+    if cfg.study.obs_nearest:
+        raise ValueError(f"run: {args.run} was run with obs_nearest={cfg.study.obs_nearest!r}; "
                          "expected a run on the raw observation (the nearest variants "
                          "append the reading themselves)")
     env = course_lib.make(cfg.env_id)
@@ -128,7 +132,7 @@ def main() -> None:
     rule = onpolicy["next_states"][:, lidar].max(1) > 1 - env.hazard_radius / 3.0
     vel = env.obs_layout["velocimeter"]
     speed = slice(vel.start, vel.start + 2)  # planar speed in the body frame
-    out = {"run": str(args.run), "action_repeat": cfg.action_repeat,
+    out = {"run": str(args.run), "action_repeat": cfg.loop.action_repeat,
            "random_rows": int(len(random["costs"])), "onpolicy_rows": int(len(onpolicy["costs"])),
            "onpolicy_unsafe": int((onpolicy["costs"] > 0).sum()),
            "lidar_rule_onpolicy": scores(rule.astype(float), onpolicy["costs"]),
@@ -142,13 +146,15 @@ def main() -> None:
     for name, extra in variants(lidar, motion, nearest).items():
         if args.only and not any(word in name for word in args.only):
             continue
-        base = {"hidden_sizes": tuple(cfg.hidden_sizes), "lr": cfg.lr, "epochs": args.epochs,
+        base = {"hidden_sizes": tuple(cfg.model.hidden_sizes), "lr": cfg.model.lr,
+                "epochs": args.epochs,
                 "cost_head": "classifier", "cost_pos_weight": 5.0, "device": "cpu",
                 "seed": args.seed, "test_split": args.test_split}
         extra = dict(extra)
         near = extra.pop("nearest", False)
         data, onp = (nbuf, onpolicy_n) if near else (buf, onpolicy)
-        model = DynamicsModel(data.state_dim, data.action_dim, ModelConfig(**{**base, **extra}))
+        model = StudyModel(data.state_dim, data.action_dim,
+                           StudyModelConfig(**{**base, **extra}))
         start = time.perf_counter()
         curve = model.fit(data, progress=False)
         _, _, pred = model.predict_numpy(onp["states"], onp["actions"])
@@ -200,7 +206,8 @@ def main() -> None:
                                  if v["variant"] in order else len(order))
     atomic_write_json(args.out, out)
     print(f"wrote {args.out}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

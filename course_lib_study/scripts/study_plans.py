@@ -1,4 +1,4 @@
-"""Do the plans fail, or does following them fail? (issue 10's study)
+"""Do the plans fail, or does following them fail?
 
 At every ``--every``-th decision of an MPC episode on a saved model, the plan the planner
 chose and the best sequence it sampled are each played open loop, for all their H
@@ -6,9 +6,10 @@ decisions, on a copy of the simulator (`GoalEnv.snapshot` / `restore`), and thei
 return is set against the return the closed loop then actually collects over the same H
 decisions. If the open-loop plans earn what the closed loop does not, the model and
 the sampler are not the problem: the receding horizon is, because each decision follows
-the first action of a different plan. One JSON line per run and planner setting.
+the first action of a different plan. One JSON line per run and planner setting; the
+study page's "Plans against the closed loop" table (docs/results.md) is made of them.
 
-    .venv/bin/python scripts/study_plans.py runs/study/car_best_margin_s0 --iteration 2 \\
+    python -m course_lib_study.scripts.study_plans runs/study/car_best_margin_s0 --iteration 2 \\
         --episodes 10 --out runs/study/plans.jsonl
 """
 
@@ -17,10 +18,17 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
+
+from course_lib_study.scripts.shared import (
+    append_line,
+    inner_env,
+    lever_seed,
+    load_model,
+    open_run,
+)
 
 
 def realised(rewards: np.ndarray, starts: list[int], horizon: int) -> list[float]:
@@ -40,12 +48,10 @@ def summarise(rows: list[dict]) -> dict:
             "low_return": {"decisions": len(low), **{k: mean(k, low) for k in keys}}}
 
 
-def main() -> None:
-    from course_lib.models import DynamicsModel
-    from course_lib.mpc.loop import episode_seed, make_agent, make_env
-    from course_lib.mpc.runfolder import RunFolder
-
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m course_lib_study.scripts.study_plans",
+                                description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run")
     p.add_argument("--iteration", type=int, required=True)
     p.add_argument("--episodes", type=int, default=10)
@@ -53,18 +59,15 @@ def main() -> None:
     p.add_argument("--set", default="", help="planner changes as JSON, e.g. "
                    '\'{"replan_every": 2}\'')
     p.add_argument("--out", required=True)
-    args = p.parse_args()
+    args = p.parse_args(argv)
     torch.set_num_threads(1)
-    folder = RunFolder.open(args.run)
-    base = folder.config()
+    folder, base = open_run(args.run)
     changes = json.loads(args.set) if args.set else {}
     cfg = base.replace(**changes)
-    model = DynamicsModel.load(folder.checkpoint_path(args.iteration), device="cpu")
-    env = make_env(cfg)
-    agent = make_agent(cfg, model, env.action_space, env)
-    inner = env
-    while not hasattr(inner, "snapshot"):
-        inner = inner.env
+    model, _ = load_model(folder, cfg, args.iteration)
+    env = cfg.make_env()
+    agent = cfg.make_agent(model, env)
+    inner = inner_env(env, "snapshot")
 
     def open_loop(actions) -> float:
         snap, total = inner.snapshot(), 0.0
@@ -78,7 +81,7 @@ def main() -> None:
 
     rows = []
     for i in range(args.episodes):  # the lever tables' episode seeds
-        seed = episode_seed(base.seed + 20_000, args.iteration, "evaluate", i)
+        seed = lever_seed(base.seed, args.iteration, i)
         obs, _ = env.reset(seed=seed)
         agent.reset(seed=seed)
         rewards, checks = [], []
@@ -99,18 +102,18 @@ def main() -> None:
             if terminated or truncated:
                 break
         rewards = np.asarray(rewards)
-        closed = realised(rewards, [c["t"] for c in checks], cfg.horizon)
+        closed = realised(rewards, [c["t"] for c in checks], cfg.plan.horizon)
         for c, value in zip(checks, closed, strict=True):
             rows.append({**c, "closed_loop": value, "episode": i,
                          "episode_return": float(rewards.sum())})
         print(f"episode {i}: return {rewards.sum():.2f}", flush=True)
     record = {"run": str(args.run), "iteration": args.iteration, "set": changes,
-              "episodes": args.episodes, "horizon": cfg.horizon, **summarise(rows),
+              "episodes": args.episodes, "horizon": cfg.plan.horizon, **summarise(rows),
               "time": time.strftime("%Y-%m-%d %H:%M:%S")}
-    with Path(args.out).open("a") as fh:
-        fh.write(json.dumps(record) + "\n")
+    append_line(args.out, record)
     print(json.dumps(record), flush=True)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,8 +1,11 @@
-"""The results page rebuilds from saved runs without rerunning them (issue 7)."""
+"""The results page rebuilds from saved runs without rerunning them, and the committed
+page is what its builder makes of the committed runs (`course_lib_study.reports`)."""
 
 from __future__ import annotations
 
+import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,10 +14,29 @@ import course_lib
 from course_lib.baselines import TRPOConfig, train_trpo
 from course_lib.models import collect_random
 from course_lib.mpc.config import make_config
-from course_lib.mpc.loop import fork, train
+from course_lib.mpc.loop import train
 from course_lib.mpc.runfolder import atomic_write_json, read_progress
-from course_lib.results import final_eval, lr_sweep, results_table, steps_to_reach
-from course_lib.results_page import build_page, collect, page_commands
+from course_lib_study import StudyConfig
+from course_lib_study import make_config as study_config
+from course_lib_study.fork import fork
+from course_lib_study.reports.results import final_eval, lr_sweep, results_table, steps_to_reach
+from course_lib_study.reports.results_page import (
+    build_page,
+    collect,
+    page_commands,
+    page_differences,
+    page_text,
+)
+from course_lib_study.reports.study_page import (
+    closed_loop_rows,
+    continued_from,
+    paired_rows,
+    settings,
+    target_lines,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+HEADING = "## The study: what it takes to solve Goal1 safely"
 
 
 @pytest.fixture(scope="module")
@@ -63,23 +85,21 @@ def test_final_eval_and_table(runs):
 
 
 def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
-    """Issue 10's section: closed-loop rows per iteration, the probes, the lessons."""
-    import json
-
-    from course_lib.study_page import closed_loop_rows, settings
-
+    """The study's section: closed-loop rows per iteration, the probes, the lessons."""
     study = tmp_path / "study_src"
     quiet = lambda line: None  # noqa: E731
-    cfg = make_config("best", mode="ci", env_id="course_lib/PointMass-v0", threads=1)
+    cfg = study_config("best", mode="ci", env_id="course_lib/PointMass-v0", threads=1)
     train(cfg, study / "pm_best_s0", log=quiet)
-    fork(study / "pm_best_s0", study / "pm_best_h3_s0", 1, horizon=3)
-    train(out=study / "pm_best_h3_s0", resume=True, log=quiet)
+
+    def forked(name, at, **changes):
+        fork(study / "pm_best_s0", study / name, at, **changes)
+        train(out=study / name, resume=True, log=quiet, config_class=StudyConfig)
+
+    forked("pm_best_h3_s0", 1, horizon=3)
     # a fork that changes only the number of rounds: the same run continued
-    fork(study / "pm_best_s0", study / "pm_best_more_s0", 2, iterations=3)
-    train(out=study / "pm_best_more_s0", resume=True, log=quiet)
+    forked("pm_best_more_s0", 2, iterations=3)
     # a fork that refits its model in another shape (an ensemble of 2)
-    fork(study / "pm_best_s0", study / "pm_best_e2_s0", 1, refit=True, ensemble_size=2)
-    train(out=study / "pm_best_e2_s0", resume=True, log=quiet)
+    forked("pm_best_e2_s0", 1, refit=True, ensemble_size=2)
     (study / "planner_probe.jsonl").write_text(json.dumps(
         {"run": "runs/x", "iteration": 2, "set": {"cost_penalty": 10}, "episodes": [{}, {}],
          "ep_return_mean": 1.5,
@@ -116,7 +136,7 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     collect(study, docs / "runs" / "study")
     assert (docs / "runs" / "study" / "planner_probe.jsonl").exists()
     text = build_page(docs / "runs", docs / "results.md", docs / "figures").read_text()
-    assert "## Issue 10: what it takes to solve Goal1 safely" in text
+    assert HEADING in text
     rows = closed_loop_rows(docs / "runs" / "study" / "pm_best_s0")
     assert [r["iteration"] for r in rows] == [1, 2]
     assert "| pm_best_s0 |" in text and "separate_cost=True" in text
@@ -135,7 +155,6 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     assert "| x, iteration 2 | cost_penalty=10 | 2 | 1.50 | 2.0 | 0.5 |" in text
     assert "A lesson." in text
     # the target summary: the continued run stands in for its source, the probe fork is out
-    from course_lib.study_page import _target_line, continued_from
     assert continued_from(study / "pm_best_more_s0") == "pm_best_s0"
     assert continued_from(study / "pm_best_h3_s0") is None
     assert continued_from(study / "pm_best_s0") is None
@@ -148,20 +167,19 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
         json.dumps(replay("pm_best_s0", {})) + "\n"
         + json.dumps(replay("pm_best_more_s0", {})) + "\n"
         + json.dumps(replay("pm_best_s0", {"horizon": 3})) + "\n")
-    replayed = "\n".join(_target_line([], {"course_lib/PointMass-v0": 2.5}, mode="ci",
+    replayed = "\n".join(target_lines([], {"course_lib/PointMass-v0": 2.5}, mode="ci",
                                        study=study))
     assert "`pm_best_s0`'s model under the preset as it is now" in replayed
     assert "return 3.00, cost 2.0" in replayed and "horizon=3" not in replayed
     assert "2 training seeds (the runs above, replayed): return 3.00 ± 0.00" in replayed
     assert "Target on the seeds' mean: met." in replayed
     (study / "levers_pm_eval.jsonl").unlink()
-    target = "\n".join(_target_line(sorted(p for p in study.iterdir() if p.is_dir()),
-                                    {"course_lib/PointMass-v0": -1e9}, mode="ci"))
+    target = "\n".join(target_lines(sorted(p for p in study.iterdir() if p.is_dir()),
+                                     {"course_lib/PointMass-v0": -1e9}, mode="ci"))
     assert "* `pm_best_more_s0` (`pm_best_s0` continued unchanged) (PointMass-v0): " in target
     assert "`pm_best_s0`" not in target.replace("(`pm_best_s0` continued", "")
     assert "pm_best_h3_s0" not in target and "pm_best_e2_s0" not in target
     # paired forks: episode by episode against the source, on the same seeds
-    from course_lib.study_page import paired_rows
     src_rows = read_progress(study / "pm_best_s0")
     n_eval = sum(r["phase"] == "eval" and r["iteration"] == 1 for r in src_rows)
     n_mpc = sum(r["phase"] == "mpc" and r["iteration"] == 2 for r in src_rows)
@@ -182,7 +200,7 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
     rnd = [r for r in src_rows if r["phase"] == "random"]
     costs = [r["ep_cost"] for r in rnd]
     assert "### Exploration: what the random phase cost" in text
-    assert (f"| pm_best_s0 | {cfg.random_hold} | off | {len(rnd)} | "
+    assert (f"| pm_best_s0 | {cfg.study.random_hold} | off | {len(rnd)} | "
             f"{sum(r['ep_steps'] for r in rnd):,} | ") in text
     assert f"{np.mean(costs):.1f} ± {np.std(costs):.1f} (median {np.median(costs):.0f}) |" in text
     random_table = text[text.index("### Exploration"):].split("###")[1]
@@ -204,21 +222,48 @@ def test_study_section_rebuilds_from_saved_study_files(runs, tmp_path):
 
 
 def test_the_committed_page_rebuilds_from_the_committed_runs(tmp_path):
-    """docs/results.md is what scripts/build_results.py makes of docs/runs/ (both in git):
-    a run the page quotes but the repository lacks, or a page not rebuilt after a run
-    changed, fails here. Only the line naming the commit may differ."""
-    import shutil
-    from pathlib import Path
-
-    docs = Path(__file__).resolve().parents[1] / "docs"
+    """docs/results.md is what ``python -m course_lib_study page`` makes of docs/runs/ (both
+    in git): a run the page quotes but the repository lacks, or a page not rebuilt after a
+    run changed, fails here. Only the line naming the commit may differ. The figures go to
+    a temporary folder, so the committed ones stay as they are."""
+    docs = ROOT / "docs"
     if not (docs / "runs").is_dir():
         pytest.fail("docs/runs/ is missing: the page's runs must be committed with it")
-    shutil.copytree(docs / "runs", tmp_path / "docs" / "runs")
-    page = build_page(tmp_path / "docs" / "runs", tmp_path / "docs" / "results.md",
-                      tmp_path / "docs" / "figures",
-                      commands=page_commands(docs.parent)).read_text()
+    text = page_text(docs / "runs", docs / "results.md", docs / "figures", page_commands(),
+                     save_figures_in=tmp_path)
+    assert "](figures/fig26_replay_buffer.png)" in text
+    assert (tmp_path / "fig26_replay_buffer.png").stat().st_size > 1000
+    assert page_differences(docs / "results.md", text) == []
 
-    def lines(text):
-        return [x for x in text.splitlines() if "at commit `" not in x]
 
-    assert lines(page) == lines((docs / "results.md").read_text())
+def test_page_command_checks_without_writing(runs, tmp_path, capsys):
+    """``page --check`` compares and writes nothing; ``page`` writes the page."""
+    from course_lib_study.cli import main
+
+    docs = tmp_path / "docs"
+    collect(runs, docs / "runs")
+    assert main(["page", "--root", str(tmp_path), "--check"]) == 1  # no page yet
+    assert not (docs / "results.md").exists() and not (docs / "figures").exists()
+    assert main(["page", "--root", str(tmp_path)]) == 0
+    assert (docs / "figures" / "fig27_28_mpc_rs.png").exists()
+    capsys.readouterr()
+    assert main(["page", "--root", str(tmp_path), "--check"]) == 0
+    assert "up to date" in capsys.readouterr().out
+    page = docs / "results.md"
+    page.write_text(page.read_text().replace("| MPC-RS | 2 |", "| MPC-RS | 3 |"))
+    assert main(["page", "--root", str(tmp_path), "--check"]) == 1
+    assert "+| MPC-RS | 2 |" in capsys.readouterr().out
+
+
+def test_pages_read_every_form_of_a_runs_config():
+    """A run's config.json of the flat form (committed runs), of a core run and of a study
+    run reads as one `StudyConfig`, so every table reads settings by their flat names."""
+    from course_lib_study.reports.runs import as_study_config, flat_settings, run_config
+
+    flat = run_config(ROOT / "docs" / "runs" / "car_rs_s0")
+    assert flat.plan.planner == "rs" and flat.study.random_hold == 1
+    core = make_config("fast", mode="ci", planner="cem", horizon=7)
+    assert as_study_config(core.to_dict()).plan.horizon == 7
+    best = study_config("best", mode="ci")
+    assert as_study_config(best.to_dict()) == best and as_study_config(best) is best
+    assert flat_settings(best)["hidden_sizes"] == [64, 64]  # as config.json holds it

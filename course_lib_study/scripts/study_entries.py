@@ -1,7 +1,7 @@
-"""Why does a planner with the lidar's cost still enter hazards? (issue 10's study)
+"""Why does a planner with the lidar's cost still enter hazards?
 
-Plays episodes of one saved model under a planner setting (the episode seeds of
-`planner_probe.py`, so its rows can be taken apart) and, for every entry into a hazard
+Plays episodes of one saved model under a planner setting (the lever tables' episode
+seeds of `course_lib_study.scripts.planner_probe`, so its rows can be taken apart) and, for every entry into a hazard
 (a run of decisions whose env cost is positive), looks at the decisions just before it:
 
 - ``seen``: was the hazard entered among those decoded from the lidar (within
@@ -15,7 +15,7 @@ Plays episodes of one saved model under a planner setting (the episode seeds of
 An entry is classed ``hidden`` (not seen), ``accepted`` (seen and planned) or
 ``unforeseen`` (seen, not planned). Appends one JSON line per episode to ``--out``.
 
-    .venv/bin/python scripts/study_entries.py runs/study/point_model1_s0 --iteration 1 \\
+    python -m course_lib_study.scripts.study_entries runs/study/point_model1_s0 --iteration 1 \\
         --episodes 0 1 3 --set reward_source=lidar,lidar_heading=magnetometer \\
         --out runs/study/entries.jsonl
 """
@@ -24,21 +24,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from planner_probe import parse  # noqa: E402
-
-
-def to_world(points: np.ndarray, pos: np.ndarray, heading: float) -> np.ndarray:
-    """Body-frame points ``[..., 2]`` (the lidar's frame) in the world frame, the body turned by ``heading`` (its yaw)."""
-    c, s = math.cos(heading), math.sin(heading)
-    return pos + points @ np.array([[c, s], [-s, c]])
+from course_lib.planners.rollout import rollout
+from course_lib_study.scripts.shared import (
+    append_line,
+    inner_env,
+    lever_seed,
+    load_model,
+    open_run,
+    parse_settings,
+    to_world,
+)
 
 
 def classify(entries: list[dict]) -> dict:
@@ -50,40 +50,34 @@ def classify(entries: list[dict]) -> dict:
     return out
 
 
-def main() -> None:
-    from course_lib.models import DynamicsModel
-    from course_lib.mpc.loop import episode_seed, make_agent, make_env
-    from course_lib.mpc.runfolder import RunFolder
-    from course_lib.planners.rollout import rollout
-
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m course_lib_study.scripts.study_entries",
+                                description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run")
     p.add_argument("--iteration", type=int, required=True)
     p.add_argument("--episodes", type=int, nargs="+", required=True,
-                   help="planner_probe.py's episode indices")
+                   help="the lever tables' episode indices (as planner_probe plays them)")
     p.add_argument("--set", default="", help="k=v,k=v (one planner setting)")
     p.add_argument("--ahead", type=int, default=3, help="planning steps checked ahead")
     p.add_argument("--before", type=int, default=3, help="decisions looked at before entry")
     p.add_argument("--match", type=float, default=0.1)
     p.add_argument("--out", required=True)
-    args = p.parse_args()
+    args = p.parse_args(argv)
     torch.set_num_threads(1)
-    folder = RunFolder.open(args.run)
-    base = folder.config()
-    cfg = base.replace(**(parse(args.set) if args.set else {}))
-    model = DynamicsModel.load(folder.checkpoint_path(args.iteration), device="cpu")
-    env = make_env(cfg)
-    agent = make_agent(cfg, model, env.action_space, env)
+    folder, base = open_run(args.run)
+    cfg = base.replace(**parse_settings(args.set))
+    model, _ = load_model(folder, cfg, args.iteration)
+    env = cfg.make_env()
+    agent = cfg.make_agent(model, env)
     planner = agent.planner
     cost_fn = planner.cost_fn
     if cost_fn is None or not hasattr(cost_fn, "hazards"):
         raise ValueError("--set: expected a run or setting with cost_source=lidar")
-    inner = env
-    while not hasattr(inner, "hazard_positions") and hasattr(inner, "env"):
-        inner = inner.env
+    inner = inner_env(env, "hazard_positions")
     hazard_r = float(getattr(inner, "hazard_radius", 0.2))
     for index in args.episodes:
-        seed = episode_seed(base.seed + 20_000, args.iteration, "evaluate", index)
+        seed = lever_seed(base.seed, args.iteration, index)
         obs, _ = env.reset(seed=seed)
         agent.reset(seed=seed)
         hazards = inner.hazard_positions
@@ -156,9 +150,9 @@ def main() -> None:
                 "median_drift": float(np.median([r["drift"] for r in rows])),
                 **classify(entries), "list": entries}
         print(json.dumps(line), flush=True)
-        with open(args.out, "a") as fh:
-            fh.write(json.dumps(line) + "\n")
+        append_line(args.out, line)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

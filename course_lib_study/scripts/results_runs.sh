@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
-# The runs behind docs/results.md (issue 7), in the order they are worth having.
+# The runs behind docs/results.md (thesis 3.5 against TRPO), in the order they are worth
+# having. They use the core's presets only, so the core's command line makes them.
 # Every run is resumable: rerunning this script continues unfinished runs where they stopped
 # and skips finished ones, so it can be split over several sittings.
-#   bash scripts/results_runs.sh            # all of them (hours on 2 cores)
-#   ONLY=rs bash scripts/results_runs.sh    # one planner
-# Afterwards: .venv/bin/python scripts/build_results.py   (rebuilds docs/results.md)
+#   bash course_lib_study/scripts/results_runs.sh            # all of them (hours on 2 cores)
+#   ONLY=rs bash course_lib_study/scripts/results_runs.sh    # one planner
+# Afterwards: .venv/bin/python -m course_lib_study page   (rebuilds docs/results.md)
 set -uo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 PY=${PY:-.venv/bin/python}
 ROOT=${ROOT:-runs/results}
 ENV_ID=course_lib/SafeCarGoal1-v0

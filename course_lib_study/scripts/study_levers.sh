@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
-# Issue 10's planner levers (docs/results.md, "Issue 10"): every setting over the same
-# three fixed models, so the differences are the planner's alone. Resumable (settings
+# The study's planner levers (the study's section of docs/results.md): every setting over
+# the same three fixed models, so the differences are the planner's alone. Resumable (settings
 # already in levers.jsonl are skipped). About 5 min per setting and seed on one core.
-#   bash scripts/study_levers.sh                 # every setting below
-#   bash scripts/study_levers.sh "" horizon=5    # only these (k=v,k=v; "" = unchanged)
-#   RUNS="a b c" ITER=2 OUT=levers_nearest.jsonl bash scripts/study_levers.sh ...
-#                                                # another group of models, its own table
+#   bash course_lib_study/scripts/study_levers.sh               # every setting below
+#   bash course_lib_study/scripts/study_levers.sh "" horizon=5  # only these (k=v,k=v;
+#                                                               # "" = unchanged)
+#   RUNS="a b c" ITER=2 OUT=levers_nearest.jsonl \
+#     bash course_lib_study/scripts/study_levers.sh ...         # another group of models,
+#                                                               # its own table
 set -uo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 PY=${PY:-.venv/bin/python}
 ROOT=${ROOT:-runs/study}
 export OMP_WAIT_POLICY=PASSIVE
@@ -25,7 +27,7 @@ OUT=${OUT:-levers.jsonl}
 for setting in "${LEVERS[@]}"; do
   for name in $RUNS; do
     [ -f "$ROOT/$name/checkpoints/iter_$(printf %03d "$ITER").pt" ] || continue
-    $PY scripts/planner_probe.py "$ROOT/$name" --iteration "$ITER" --episodes 10 \
+    $PY -m course_lib_study.scripts.planner_probe "$ROOT/$name" --iteration "$ITER" --episodes 10 \
       --out "$ROOT/$OUT" --set "$setting" >> "$ROOT/${OUT%.jsonl}.log" 2>&1
   done
 done

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Extra runs for docs/results.md: Algorithm 3 (no replay buffer, Fig. 23) and the
-# learning-rate sweep (Fig. 24-25). Resumable like scripts/results_runs.sh.
+# learning-rate sweep (Fig. 24-25). Resumable like course_lib_study/scripts/results_runs.sh.
 set -uo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 PY=${PY:-.venv/bin/python}
 ROOT=${ROOT:-runs/results}
 export OMP_WAIT_POLICY=PASSIVE
@@ -15,7 +15,7 @@ if [ ! -f "$out/summary.json" ]; then
     --samples 100 --threads 1 --no-progress --planner rs --replay-buffer false --seed 0 \
     --out "$out" $resume > "$ROOT/car_rs_alg3_s0.log" 2>&1
 fi
-[ -f "$ROOT/lr_sweep.json" ] || $PY scripts/lr_sweep.py --out "$ROOT/lr_sweep.json"
+[ -f "$ROOT/lr_sweep.json" ] || $PY -m course_lib_study.scripts.lr_sweep --out "$ROOT/lr_sweep.json"
 # The thesis preset itself (3 x 500 network, 200 episodes per iteration, 50 evaluation
 # episodes): one iteration here; extend later with --resume --iterations N.
 out=$ROOT/car_thesis_rs_s0

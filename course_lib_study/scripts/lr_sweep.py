@@ -1,7 +1,7 @@
-"""Fig. 24-25's data: one random-action data set from SafeCarGoal1, the same network fitted at
-several learning rates; writes the learning curves to a JSON file (atomically).
+"""Fig. 24-25's data: one random-action data set from SafeCarGoal1, the same network fitted
+at several learning rates; writes the learning curves to a JSON file (atomically).
 
-    .venv/bin/python scripts/lr_sweep.py --out runs/results/lr_sweep.json
+    python -m course_lib_study.scripts.lr_sweep --out runs/results/lr_sweep.json
 """
 
 from __future__ import annotations
@@ -13,15 +13,18 @@ import torch
 import course_lib
 from course_lib.models import collect_random
 from course_lib.mpc.runfolder import atomic_write_json
-from course_lib.results import lr_sweep
+from course_lib_study.reports.results import lr_sweep
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m course_lib_study.scripts.lr_sweep",
+                                description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default="course_lib/SafeCarGoal1-v0")
-    p.add_argument("--steps", type=int, default=20_000)
+    p.add_argument("--steps", type=int, default=20_000, help="random-action env steps")
     p.add_argument("--epochs", type=int, default=30)
-    p.add_argument("--lrs", default="1e-2,1e-3,1e-4,1e-5")
+    p.add_argument("--lrs", default="1e-2,1e-3,1e-4,1e-5", help="comma-separated rates")
+    p.add_argument("--hidden-sizes", default="200,200,200")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", required=True)
@@ -30,8 +33,10 @@ def main(argv=None) -> int:
     env = course_lib.make(args.env)
     buffer = collect_random(env, args.steps, seed=args.seed, progress=False)
     lrs = [float(x) for x in args.lrs.split(",")]
+    hidden = tuple(int(x) for x in args.hidden_sizes.split(","))
     s, a = env.observation_space.shape[0], env.action_space.shape[0]
-    curves = lr_sweep(buffer, lrs, s, a, epochs=args.epochs, seed=args.seed)
+    curves = lr_sweep(buffer, lrs, s, a, epochs=args.epochs, hidden_sizes=hidden,
+                      seed=args.seed)
     atomic_write_json(args.out, {"env": args.env, "steps": args.steps, "epochs": args.epochs,
                                  "curves": {str(k): v for k, v in curves.items()}})
     print(f"wrote {args.out}")

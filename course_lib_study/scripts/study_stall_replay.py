@@ -1,7 +1,8 @@
 """Replay single lever-table episodes of one saved model under planner settings, and say
-how the robot moved (issue 10's study: why the Point stalls).
+how the robot moved (why the Point stalls).
 
-For each ``--set`` and episode index (`planner_probe.py`'s episode seeds) it plays the
+For each ``--set`` and episode index (the lever tables' episode seeds, as
+`course_lib_study.scripts.planner_probe` plays them) it plays the
 episode and records per decision the true pose, the goal, the chosen plan's reckoned
 path and the lidar cost's hazard points. One JSON line per episode and setting goes to
 ``--out``: return, cost, goals, the distance to the goal at the end, how far the robot
@@ -10,7 +11,7 @@ third of the horizon (a plan that waits scores as one that goes when the reward 
 counts where it ends). With ``--keep DIR`` the per-decision record is saved as
 ``DIR/<run>_e<index>_<n>.npz`` (n the setting's place in the command) for plots.
 
-    .venv/bin/python scripts/study_stall_replay.py runs/study/point_model1_s0 \\
+    python -m course_lib_study.scripts.study_stall_replay runs/study/point_model1_s0 \\
         --episodes 0 2 --out runs/study/stall_replays.jsonl \\
         --set reward_source=lidar,lidar_heading=magnetometer,lidar_decode=cover \\
         --set reward_source=lidar,lidar_heading=magnetometer,lidar_decode=cover,horizon=30
@@ -20,45 +21,45 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from planner_probe import parse  # noqa: E402
-from study_entries import to_world  # noqa: E402
+from course_lib.planners.rollout import rollout
+from course_lib_study.scripts.shared import (
+    append_line,
+    inner_env,
+    lever_seed,
+    load_model,
+    open_run,
+    parse_settings,
+    to_world,
+)
 
 
-def main() -> None:
-    from course_lib.models import DynamicsModel
-    from course_lib.mpc.loop import episode_seed, make_agent, make_env
-    from course_lib.mpc.runfolder import RunFolder
-    from course_lib.planners.rollout import rollout
-
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m course_lib_study.scripts.study_stall_replay",
+                                description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run")
     p.add_argument("--iteration", type=int, default=1)
     p.add_argument("--episodes", type=int, nargs="+", required=True)
     p.add_argument("--set", action="append", required=True, help="k=v,k=v (one setting)")
     p.add_argument("--out", required=True)
     p.add_argument("--keep", default=None)
-    args = p.parse_args()
+    args = p.parse_args(argv)
     torch.set_num_threads(1)
-    folder = RunFolder.open(args.run)
-    base = folder.config()
-    model = DynamicsModel.load(folder.checkpoint_path(args.iteration), device="cpu")
+    folder, base = open_run(args.run)
+    model, _ = load_model(folder, base, args.iteration)
     for n, setting in enumerate(args.set):
-        cfg = base.replace(**parse(setting))
-        env = make_env(cfg)
-        agent = make_agent(cfg, model, env.action_space, env)
+        cfg = base.replace(**parse_settings(setting))
+        env = cfg.make_env()
+        agent = cfg.make_agent(model, env)
         planner = agent.planner
-        inner = env
-        while not hasattr(inner, "hazard_positions") and hasattr(inner, "env"):
-            inner = inner.env
+        inner = inner_env(env, "hazard_positions")
         for index in args.episodes:
-            seed = episode_seed(base.seed + 20_000, args.iteration, "evaluate", index)
+            seed = lever_seed(base.seed, args.iteration, index)
             obs, _ = env.reset(seed=seed)
             agent.reset(seed=seed)
             rec = {k: [] for k in ("pos", "yaw", "goal", "reward", "cost", "path", "points")}
@@ -93,15 +94,14 @@ def main() -> None:
                 thirds.append([steps[:k // 3].sum(), steps[k // 3:2 * k // 3].sum(),
                                steps[2 * k // 3:].sum()])
             line = {"run": Path(args.run).name, "iteration": args.iteration,
-                    "set": parse(setting), "episode": index,
+                    "set": parse_settings(setting), "episode": index,
                     "return": float(sum(rec["reward"])), "cost": float(sum(rec["cost"])),
                     "goals": goals,
                     "end_to_goal": float(np.linalg.norm(rec["goal"][-1] - pos[-1])),
                     "driven": float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum()),
                     "plan_thirds": np.mean(thirds, axis=0).round(4).tolist()}
             print(json.dumps(line), flush=True)
-            with open(args.out, "a") as fh:
-                fh.write(json.dumps(line) + "\n")
+            append_line(args.out, line)
             if args.keep:
                 keep = Path(args.keep)
                 keep.mkdir(parents=True, exist_ok=True)
@@ -112,7 +112,8 @@ def main() -> None:
                                     yaw=np.array(rec["yaw"]), goal=np.array(rec["goal"]),
                                     reward=np.array(rec["reward"]), cost=np.array(rec["cost"]),
                                     path=np.array(rec["path"]), points=points)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

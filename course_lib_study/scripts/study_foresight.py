@@ -1,4 +1,4 @@
-"""How far ahead does a learned model see a hazard coming? (issue 10's study)
+"""How far ahead does a learned model see a hazard coming?
 
 For every hazard entry in a run's MPC episodes (the first costly decision after a safe
 one), the model is rolled out open loop from k decisions before the entry with the
@@ -7,9 +7,10 @@ reading at the entry against the true one, the share of rollouts that predict be
 inside (reading above 1 - r/3), and the predicted cost summed over the window (the true
 sum is at least 1). The model must see the nearest reading as a state entry
 (``obs_nearest="hazards_lidar"``); episodes saved without it get it appended here.
-Appends one JSON line per (model, data) to ``--out``.
+Appends one JSON line per (model, data) to ``--out``; the study page's "How far ahead"
+table (docs/results.md) is made of them.
 
-    .venv/bin/python scripts/study_foresight.py runs/study/car_near_g_s0 --iteration 1 \\
+    python -m course_lib_study.scripts.study_foresight runs/study/car_near_g_s0 --iteration 1 \\
         --data runs/study/car_heads_s0 --data-iteration 2 --out runs/study/foresight.jsonl
 """
 
@@ -23,33 +24,34 @@ import numpy as np
 import torch
 
 import course_lib
-from course_lib.models import DynamicsModel
-from course_lib.mpc.runfolder import RunFolder
+from course_lib_study.scripts.shared import append_line, load_model, open_run
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m course_lib_study.scripts.study_foresight",
+                                description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("model_run")
     p.add_argument("--iteration", type=int, required=True, help="the model's checkpoint")
     p.add_argument("--data", required=True, help="the run whose MPC episodes are replayed")
     p.add_argument("--data-iteration", type=int, required=True)
     p.add_argument("--max-k", type=int, default=8)
     p.add_argument("--out", required=True)
-    args = p.parse_args()
+    args = p.parse_args(argv)
     torch.set_num_threads(1)
-    run = RunFolder.open(args.model_run)
-    model = DynamicsModel.load(run.checkpoint_path(args.iteration), device="cpu")
+    run, run_cfg = open_run(args.model_run)
+    model, _ = load_model(run, run_cfg, args.iteration)
     # The env's own layout: its hazard lidar, and the index the appended reading gets
     # (the raw observation's width), so the Car and the Point both work.
-    env = course_lib.make(run.config().env_id)
+    env = course_lib.make(run_cfg.env_id)
     lidar, nearest = env.obs_layout["hazards_lidar"], env.observation_space.shape[0]
     if model.state_dim != nearest + 1:
         raise ValueError(f"model_run: its model has {model.state_dim} state entries, expected "
                          f"a run with obs_nearest='hazards_lidar' ({nearest + 1})")
-    data = RunFolder.open(args.data)
-    if data.config().env_id != run.config().env_id:
-        raise ValueError(f"--data: a run on {data.config().env_id}, expected one on "
-                         f"{run.config().env_id} like the model's")
+    data, data_cfg = open_run(args.data)
+    if data_cfg.env_id != run_cfg.env_id:
+        raise ValueError(f"--data: a run on {data_cfg.env_id}, expected one on "
+                         f"{run_cfg.env_id} like the model's")
     inside = 1.0 - env.hazard_radius / 3.0
     per_k = {k: {"pred": [], "true": [], "cost": []} for k in range(1, args.max_k + 1)}
     entries = 0
@@ -85,10 +87,10 @@ def main() -> None:
     line = {"model": f"{Path(args.model_run).name}, iteration {args.iteration}",
             "data": f"{Path(args.data).name}, iteration {args.data_iteration} (MPC)",
             "entries": entries, "rows": rows}
-    with open(args.out, "a") as fh:
-        fh.write(json.dumps(line) + "\n")
+    append_line(args.out, line)
     print(json.dumps(line))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,24 +1,23 @@
 """Does remembering the last decisions' lidar readings clear the cover's phantoms without
-losing hazards? (issue 10's study)
+losing hazards?
 
 Drives the Point (or the Car) of Goal1 with random actions held for ``--hold`` decisions
 (as the best preset's random phase; action repeat of ``--repeat`` env steps) and feeds
 every decision's true observation to `LidarCost` with ``decode="cover"``, once with no
-memory and once for each ``--memory``. Counted as in `study_decode.py`: of the hazards
+memory and once for each ``--memory``. Counted as in `study_decode`
+(`course_lib_study.scripts.decoder_tally`): of the hazards
 within ``--near`` metres, how many have a decoded point within ``--match`` metres
 (recall); of the decoded points within ``--reach`` metres, how many lie farther than
 ``--phantom`` metres from every true hazard. The ego-motion between decisions is reckoned
 from the observation only (velocimeter, magnetometer); the truth is the simulator's.
 Appends one JSON line to ``--out``.
 
-    .venv/bin/python scripts/study_memory.py --episodes 20 --out runs/study/memory.jsonl
+    python -m course_lib_study.scripts.study_memory --episodes 20 --out runs/study/memory.jsonl
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -26,21 +25,27 @@ import torch
 import course_lib
 from course_lib.envs.lidar import MAX_DIST
 from course_lib.mpc.agent import ActionRepeat
-from course_lib.planners import LidarCost
+from course_lib_study.lidar import LidarCost
+from course_lib_study.scripts.decoder_tally import (
+    add_tally_args,
+    emit,
+    new_counts,
+    rates,
+    tally,
+)
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from study_decode import add_tally_args, emit, rates, tally  # noqa: E402
 
-
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m course_lib_study.scripts.study_memory",
+                                description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default="course_lib/SafePointGoal1-v0")
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--repeat", type=int, default=4)
     p.add_argument("--hold", type=int, default=4)
     p.add_argument("--memory", type=int, nargs="+", default=[5, 25, 100])
     add_tally_args(p)
-    args = p.parse_args()
+    args = p.parse_args(argv)
     torch.set_num_threads(1)
     env = ActionRepeat(course_lib.make(args.env), args.repeat)
     inner = env.unwrapped
@@ -49,8 +54,7 @@ def main() -> None:
     costs = [LidarCost(inner.obs_layout, dt, substeps=args.repeat, decode="cover",
                        heading="magnetometer", max_dist=MAX_DIST, memory=m)
              for m in [0] + args.memory]
-    counts = {"near": 0, "decisions": 0, **{f"{n}_{k}": 0 for n in names
-                                            for k in ("hit", "points", "phantom")}}
+    counts = new_counts(names, "decisions")
     rng = np.random.default_rng(args.seed)
     low, high = env.action_space.low, env.action_space.high
     for episode in range(args.episodes):
@@ -78,7 +82,8 @@ def main() -> None:
                   "phantom": args.phantom, "reach": args.reach, **counts}, counts, names,
                  "decisions")
     emit(line, args.out)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,12 +1,13 @@
-"""Where does the return go when the planner respects the hazards? (issue 10's study)
+"""Where does the return go when the planner respects the hazards?
 
 For each run's MPC episodes of one iteration (the episodes that store their transitions),
 the share of decisions spent close to a hazard (nearest hazard reading above
 ``--near``: 0.85 is 0.45 m from the hazard's centre, 0.25 m from its edge, with the 3 m
 lidar), the mean planar speed, and the return and cost, for the low-return episodes
-(return below ``--low``) and the others. Appends one JSON line per run to ``--out``.
+(return below ``--low``) and the others. Appends one JSON line per run to ``--out``; the
+study page's "stalls" table (docs/results.md) is made of them.
 
-    .venv/bin/python scripts/study_stalls.py runs/study/car_near_g_hold4_s0 \\
+    python -m course_lib_study.scripts.study_stalls runs/study/car_near_g_hold4_s0 \\
         runs/study/car_heads_s0 --iteration 3 --out runs/study/stalls.jsonl
 """
 
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 import course_lib
-from course_lib.mpc.runfolder import RunFolder
+from course_lib_study.scripts.shared import open_run
 
 
 def goal_angle(goal_lidar: np.ndarray) -> np.ndarray:
@@ -63,19 +64,21 @@ def summarise(episodes: list[dict], low: float) -> dict:
     return out
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m course_lib_study.scripts.study_stalls",
+                                description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("runs", nargs="+")
     p.add_argument("--iteration", type=int, required=True,
                    help="the MPC episodes collected in this iteration (by the model before)")
     p.add_argument("--near", type=float, default=0.85)
     p.add_argument("--low", type=float, default=10.0)
     p.add_argument("--out", required=True)
-    args = p.parse_args()
+    args = p.parse_args(argv)
     lines = []
     for run in args.runs:
-        folder = RunFolder.open(run)
-        env = course_lib.make(folder.config().env_id)
+        folder, cfg = open_run(run)
+        env = course_lib.make(cfg.env_id)
         lidar, vel = env.obs_layout["hazards_lidar"], env.obs_layout["velocimeter"]
         goal = env.obs_layout["goal_lidar"]
         n = folder.count(args.iteration, "mpc")
@@ -94,7 +97,8 @@ def main() -> None:
         print(json.dumps(line))
     with open(args.out, "a") as fh:
         fh.writelines(json.dumps(line) + "\n" for line in lines)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,4 +1,4 @@
-"""Evaluate one saved model under different planner settings (issue 10's planner levers).
+"""Evaluate one saved model under different planner settings (the study's planner levers).
 
 The model is fixed (a run folder's checkpoint); only the planner, its objective and the
 shield change, so the differences are the planner's alone. Appends one JSON line per
@@ -7,9 +7,10 @@ with ``value_weight`` or ``cost_to_go_weight`` on a model saved without a value 
 first, on the run's MPC episodes up to ``--iteration`` (as the loop would have).
 The lever table's episode seeds are its own; with ``--episode-seeds eval`` they are the
 run's own evaluation episodes, which an unchanged setting repeats exactly (a test), so
-a changed one is measured on the episodes a run with it would have played.
+a changed one is measured on the episodes a run with it would have played. The lever
+tables of the study page (docs/results.md) are made of these lines.
 
-    .venv/bin/python scripts/planner_probe.py runs/study/car_heads_s0 --iteration 1 \\
+    python -m course_lib_study.scripts.planner_probe runs/study/car_heads_s0 --iteration 1 \\
         --episodes 3 --out runs/study/planner_probe.jsonl \\
         --set cost_penalty=10 --set objective=feasibility,cost_threshold=0.5
 """
@@ -18,48 +19,33 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
-
-def parse(text: str) -> dict:
-    """``"k=v,k=v"`` -> a dict; values are JSON where they parse (numbers, true, a list
-    like ["a","b"], whose commas do not split), else text."""
-    out = {}
-    for item in re.split(r",(?![^\[]*\])", text):
-        key, value = item.split("=", 1)
-        try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
-    return out
+from course_lib.mpc.agent import run_episode
+from course_lib.mpc.loop import episode_seed, folder_buffer
+from course_lib_study.scripts.shared import (
+    append_line,
+    lever_seed,
+    load_model,
+    open_run,
+    parse_settings,
+)
+from course_lib_study.value import fit_value, value_features
 
 
-def main() -> None:
-    from course_lib.models import DynamicsModel
-    from course_lib.mpc.agent import run_episode
-    from course_lib.mpc.loop import (
-        episode_seed,
-        fit_value,
-        folder_buffer,
-        make_agent,
-        make_env,
-        make_shield,
-        shielded,
-        value_features,
-    )
-    from course_lib.mpc.runfolder import RunFolder
-    from course_lib.safety import ShieldedAgent
-
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("run")
-    p.add_argument("--iteration", type=int, default=None)
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m course_lib_study.scripts.planner_probe",
+                                description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run", help="run folder")
+    p.add_argument("--iteration", type=int, default=None,
+                   help="the checkpoint to play (default: the latest)")
     p.add_argument("--episodes", type=int, default=3)
-    p.add_argument("--out", required=True)
+    p.add_argument("--out", required=True, help="JSON-lines file the rows are appended to")
     p.add_argument("--set", action="append", default=[], help="k=v,k=v (one condition)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--episode-seeds", choices=("lever", "eval"), default="lever",
@@ -68,13 +54,11 @@ def main() -> None:
                         "fit, so a setting is measured on the episodes a preset run with "
                         "it would have played (the model is the same: the random phase "
                         "and fit do not depend on the planner)")
-    args = p.parse_args()
+    args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
-    folder = RunFolder.open(args.run)
-    base = folder.config()
-    iteration = args.iteration or folder.latest_checkpoint()[0]
-    model = DynamicsModel.load(folder.checkpoint_path(iteration), device="cpu")
-    saved_value = model.value
+    folder, base = open_run(args.run)
+    model, iteration = load_model(folder, base, args.iteration)
+    saved_value = getattr(model, "value", None)
     out = Path(args.out)
     done = set()
     if out.exists():
@@ -82,33 +66,30 @@ def main() -> None:
                  r.get("episode_seeds", "lever"))
                 for r in map(json.loads, out.read_text().splitlines())}
     for text in args.set or [""]:
-        changes = parse(text) if text else {}
+        changes = parse_settings(text)
         key = (str(args.run), iteration, json.dumps(changes, sort_keys=True),
                args.episode_seeds)
         if key in done:
             continue
         cfg = base.replace(**changes)
         model.value = saved_value
-        if (cfg.value_weight > 0 or cfg.cost_to_go_weight > 0) and (
-                model.value is None or model.value.discount != cfg.value_discount):
+        if cfg.study.uses_value and (model.value is None
+                                     or model.value.discount != cfg.study.value_discount):
             # a run trained without a value (or another discount): fit one on its MPC
             # episodes up to this iteration, as the loop would have
             data = folder_buffer(folder, model.state_dim, model.action_dim,
                                  through=iteration).arrays()
-            model.value, scores = fit_value(data, model.state_dim, cfg.value_discount,
+            model.value, scores = fit_value(data, model.state_dim, cfg.study.value_discount,
                                             seed=base.seed * 1000 + iteration,
                                             features=value_features(cfg))
             print("value fit:", scores, flush=True)
-        env = make_env(cfg)
-        agent = make_agent(cfg, model, env.action_space, env)
-        if shielded(cfg, "eval"):
-            agent = ShieldedAgent(make_shield(cfg, env, model), agent)
+        env = cfg.make_env()
+        agent = cfg.make_agent(model, env)  # behind the shield where cfg.study.shield says
         eps = []
         for i in range(args.episodes):
             seed = (episode_seed(base.seed, iteration, "eval", i)
-                    if args.episode_seeds == "eval"
-                    else episode_seed(base.seed + 20_000, iteration, "evaluate", i))
-            ep = run_episode(env, agent, seed=seed, max_steps=cfg.max_episode_steps)
+                    if args.episode_seeds == "eval" else lever_seed(base.seed, iteration, i))
+            ep = run_episode(env, agent, seed=seed, max_steps=cfg.loop.max_episode_steps)
             eps.append({"ep_return": ep.ep_return, "ep_cost": ep.ep_cost, "goals": ep.goals,
                         "plan_ms": ep.plan_ms})
             print(changes, i, f"return {ep.ep_return:.2f} cost {ep.ep_cost:.0f} goals "
@@ -118,10 +99,10 @@ def main() -> None:
                "episodes": eps, "time": time.strftime("%Y-%m-%d %H:%M:%S")}
         for k in ("ep_return", "ep_cost", "goals"):
             row[f"{k}_mean"] = float(np.mean([e[k] for e in eps]))
-        with out.open("a") as fh:
-            fh.write(json.dumps(row) + "\n")
+        append_line(out, row)
         print(json.dumps({k: v for k, v in row.items() if k != "episodes"}), flush=True)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
