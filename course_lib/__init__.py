@@ -1,6 +1,5 @@
-"""course_lib: safe model-based RL with MPC over a learned model, as a course.
-
-Teaches "Model Predictive Control with a Learned Model for Safe Exploration". Quick tour::
+"""course_lib: safe model-based RL, "Model Predictive Control with a Learned Model for Safe
+Exploration", as a course. Quick tour::
 
     import course_lib
     env = course_lib.make("course_lib/SafeCarGoal1-v0")   # CMDP: 6-tuple step

@@ -1,10 +1,9 @@
 """The model-free baseline of thesis 3.5: unconstrained TRPO (sb3-contrib) on the same env.
 
-TRPO sees the plain Gymnasium env (the cost only in ``info["cost"]``, which it ignores, as in
-the thesis) and writes the same ``progress.csv`` columns as the MPC runs, one row per
-episode, so `course_lib.mpc.plots` draws both on one figure. A run checkpoints after every
-rollout (policy, progress and counters, each written atomically) and resumes from its folder;
-only the episode in flight when it was stopped is lost.
+TRPO sees the plain Gymnasium env (and ignores ``info["cost"]``, as in the thesis) and
+writes the MPC runs' ``progress.csv`` columns, one row per episode, so `course_lib.mpc.plots`
+draws both on one figure. A run checkpoints atomically after every rollout and resumes from
+its folder, losing only the episode in flight.
 """
 
 from __future__ import annotations
@@ -18,13 +17,7 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 
-from course_lib.mpc.runfolder import (
-    COLUMNS,
-    atomic_write_json,
-    atomic_write_text,
-    read_progress,
-    run_lock,
-)
+from course_lib.mpc.runfolder import RunFolder, atomic_write_json, read_progress, run_lock
 from course_lib.validation import check_positive
 
 
@@ -52,15 +45,6 @@ class TRPOConfig:
         return self
 
 
-def _require_sb3():
-    try:
-        from sb3_contrib import TRPO
-        from stable_baselines3.common.callbacks import BaseCallback
-    except ImportError as err:  # pragma: no cover - the baseline extra is not installed
-        raise ImportError("the TRPO baseline needs sb3-contrib: pip install -e '.[baseline]'") from err
-    return TRPO, BaseCallback
-
-
 def train_trpo(out_dir, config: TRPOConfig | None = None, *, progress: bool = True) -> Path:
     """Train (or resume) TRPO into ``out_dir``; returns the folder."""
     with run_lock(out_dir):
@@ -68,8 +52,13 @@ def train_trpo(out_dir, config: TRPOConfig | None = None, *, progress: bool = Tr
 
 
 def _train_trpo(out_dir, config: TRPOConfig | None, progress: bool) -> Path:
-    TRPO, BaseCallback = _require_sb3()
-    from stable_baselines3.common.vec_env import DummyVecEnv
+    try:
+        from sb3_contrib import TRPO
+        from stable_baselines3.common.callbacks import BaseCallback
+        from stable_baselines3.common.vec_env import DummyVecEnv
+    except ImportError as err:  # pragma: no cover - the baseline extra is not installed
+        raise ImportError("the TRPO baseline needs sb3-contrib: "
+                          "pip install -e '.[baseline]'") from err
 
     out = Path(out_dir)
     ckpt, state_path = out / "checkpoints" / "trpo.zip", out / "checkpoints" / "state.json"
@@ -147,12 +136,7 @@ def _checkpoint(model, out: Path, rows: list[dict], env_steps: int, wall_s: floa
     tmp = out / "checkpoints" / ".trpo.tmp.zip"
     model.save(tmp)
     tmp.replace(out / "checkpoints" / "trpo.zip")
-    lines = [",".join(COLUMNS + ["phase"])]
-    for r in rows:
-        cells = ["" if isinstance(r[k], float) and math.isnan(r[k]) else repr(r[k])
-                 if isinstance(r[k], float) else str(r[k]) for k in COLUMNS + ["phase"]]
-        lines.append(",".join(cells))
-    atomic_write_text(out / "progress.csv", "\n".join(lines) + "\n")
+    RunFolder(out).write_progress(rows)
     atomic_write_json(out / "checkpoints" / "state.json",
                       {"env_steps": int(env_steps), "wall_s": float(wall_s)})
 

@@ -1,9 +1,7 @@
 """The small interfaces that let the layers meet without knowing each other (docs/design.md,
-"Layers"; the model's contract: "Contracts", "Model").
-
-`BatchedModel` is the only view a planner has of a model: one call predicts a whole batch.
-A learned network (`course_lib.models`), an ensemble, or the exact dynamics of a teaching
-CMDP all implement it, so the same planner runs on each.
+"Layers"; the model's contract: "Contracts", "Model"). `BatchedModel` is the only view a
+planner has of a model: a learned network, an ensemble, or a teaching CMDP's exact
+dynamics all implement it, so the same planner runs on each.
 """
 
 from __future__ import annotations
@@ -14,11 +12,8 @@ import torch
 
 
 class Prediction(NamedTuple):
-    """One batched prediction.
-
-    Single model: next_states ``[N, S]``, rewards ``[N]``, costs ``[N]``.
-    Ensemble of E members: ``[E, N, S]``, ``[E, N]``, ``[E, N]``.
-    """
+    """One batched prediction: next_states ``[N, S]``, rewards ``[N]``, costs ``[N]``
+    (an ensemble of E members: ``[E, N, S]``, ``[E, N]``, ``[E, N]``)."""
 
     next_states: torch.Tensor
     rewards: torch.Tensor

@@ -9,7 +9,6 @@ main network's in every epoch.
 from __future__ import annotations
 
 import functools
-import time
 
 import numpy as np
 import torch
@@ -24,8 +23,7 @@ from course_lib.models.training import (
     fit_generator,
     fit_scalers,
     make_optimizer,
-    parts,
-    record,
+    run_epochs,
     split,
     standardized,
     start_curve,
@@ -81,8 +79,6 @@ def fit(model, data, epochs: int | None = None, warm_start: bool = True, progres
     ``config.onpolicy_repeat`` repeats the MPC rows of the training split (`onpolicy_rows`).
     Same seed, same data -> same weights, split and curve.
     """
-    from tqdm.auto import tqdm
-
     cfg = model.config
     epochs = check_int("epochs", cfg.epochs if epochs is None else epochs, 1)
     t = as_transitions(data)
@@ -103,26 +99,19 @@ def fit(model, data, epochs: int | None = None, warm_start: bool = True, progres
     cost_optimizer = None if model.cost_net is None else make_optimizer(model, model.cost_net)
     curve = start_curve(t, train_idx, test_idx, unsafe_test)
     loss_fn = functools.partial(elementwise_loss, model, pos_weight=pos_weight)
-    bar = tqdm(range(epochs), desc="fit", disable=not progress, leave=False)
-    for epoch in bar:
-        start = time.perf_counter()
-        train_cols = train_epoch(model.net, optimizer, x_train, y_train, cfg.batch_size, gen,
-                                 loss_fn, boot=boot).cpu().numpy()
+
+    def train_step():
+        cols = train_epoch(model.net, optimizer, x_train, y_train, cfg.batch_size, gen,
+                           loss_fn, boot=boot).cpu().numpy()
         if cost_optimizer is not None:  # the cost net learns the cost column on its own
             xc = rotated(xc_train, gen) if cfg.cost_rotations else xc_train
-            train_cols[-1] = train_epoch(model.cost_net, cost_optimizer, xc,
-                                         y_train[:, -1:], cfg.batch_size, gen, loss_fn,
-                                         boot=boot).cpu().numpy()[-1]
-        mid = time.perf_counter()
-        test = evaluate(model, x_test, y_test, unsafe_test, pos_weight, xc_test)
-        curve.train_s += mid - start
-        curve.eval_s += time.perf_counter() - mid
-        record(curve, epoch + 1, parts(train_cols, model.state_dim), test)
-        bar.set_postfix(train=f"{curve.train_loss[-1]:.4f}", test=f"{curve.test_loss[-1]:.4f}")
-    bar.close()
-    for net in model.nets():
-        net.eval()
-    return curve
+            cols[-1] = train_epoch(model.cost_net, cost_optimizer, xc, y_train[:, -1:],
+                                   cfg.batch_size, gen, loss_fn, boot=boot).cpu().numpy()[-1]
+        return cols
+
+    return run_epochs(model, curve, epochs, train_step,
+                      lambda: evaluate(model, x_test, y_test, unsafe_test, pos_weight, xc_test),
+                      progress)
 
 
 def cost_net_inputs(model, t: Transitions, idx: np.ndarray):

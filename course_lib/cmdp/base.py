@@ -1,7 +1,5 @@
-"""The CMDP step contract shared by every environment of the course (thesis 1.1).
-
-A constrained MDP returns a reward *and* a separate safety cost each step. We follow the
-Safety-Gymnasium convention::
+"""The CMDP step contract shared by every environment of the course (thesis 1.1): a reward
+*and* a separate safety cost each step, in the Safety-Gymnasium convention::
 
     reset(seed=None, options=None) -> (obs, info)
     step(action) -> (obs, reward, cost, terminated, truncated, info)
@@ -20,11 +18,8 @@ import numpy as np
 
 
 class CMDPEnv(abc.ABC):
-    """Base class of a CMDP with the 6-tuple step.
-
-    Subclasses set ``observation_space`` and ``action_space`` (Gymnasium spaces) and
-    implement ``reset`` and ``step``. ``metadata`` and ``render_mode`` follow Gymnasium.
-    """
+    """Base class of a CMDP with the 6-tuple step: subclasses set ``observation_space``
+    and ``action_space`` (Gymnasium spaces) and implement ``reset`` and ``step``."""
 
     metadata: dict[str, Any] = {"render_modes": []}
     render_mode: str | None = None
@@ -57,11 +52,8 @@ class CMDPEnv(abc.ABC):
 
 
 def check_action(action, shape: tuple[int, ...], low, high) -> np.ndarray:
-    """Validate an action and clip it to the bounds, as Safety Gym does.
-
-    Raises ValueError for a wrong shape or a non-finite entry, naming what was received
-    and what was expected.
-    """
+    """The action as float64 of ``shape``, clipped to the bounds as Safety Gym does
+    (ValueError for a wrong shape or a non-finite entry)."""
     try:
         a = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError) as err:
@@ -93,8 +85,7 @@ class GymnasiumAdapter(gymnasium.Env):
 
     def step(self, action):
         obs, reward, cost, terminated, truncated, info = self.cmdp.step(action)
-        info = dict(info)
-        info["cost"] = float(cost)
+        info = {**info, "cost": float(cost)}
         return obs, float(reward), bool(terminated), bool(truncated), info
 
     def render(self):

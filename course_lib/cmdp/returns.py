@@ -1,19 +1,11 @@
 """Returns of a CMDP trajectory and the feasibility test J_c <= d (thesis 1.1, eqs. 3-4).
 
-A CMDP scores a policy twice: the reward objective J_r, a (discounted) sum of rewards, and
-the cost J_c, a sum of costs that must stay below a threshold d chosen by a human. These are
-the reference implementations that exercise 1 grades against, so they validate their input
-and say exactly what they expected.
-
-Conventions:
-
-- ``discounted_return(rewards, gamma) = sum_t gamma**t * rewards[t]`` (t counts from 0).
-- ``episodic_cost(costs)`` is the plain sum of costs by default (``gamma=1``), the number
-  Safety Gym reports per episode and the one the thesis's cost threshold refers to; pass a
-  gamma below 1 for the discounted J_c of the tabular lessons.
-- The batched forms (plural names) take several trajectories: a 2-D array ``[N, T]`` or a
-  list of 1-D sequences of different lengths (episodes that terminated early), and return
-  one number per trajectory, shape ``[N]``.
+A CMDP scores a policy twice: the reward objective J_r, a discounted sum of rewards
+(``sum_t gamma**t * r_t``, t from 0), and the cost J_c, a sum of costs that must stay below a
+threshold d. ``episodic_cost`` is the plain sum by default (``gamma=1``: what Safety Gym
+reports per episode and the thesis's threshold refers to). The plural forms take N
+trajectories, ``[N, T]`` or a ragged list (episodes that ended early), and return ``[N]``.
+Exercise 1 grades against these, so they check their input and say what they expected.
 """
 
 from __future__ import annotations
@@ -65,10 +57,8 @@ def _discounted_sum(x: np.ndarray, gamma: float) -> float:
 
 
 def discounted_return(rewards, gamma) -> float:
-    """J_r of one trajectory: ``sum_t gamma**t * r_t`` (thesis 1.1, eq. 3's objective).
-
-    ``rewards`` is a 1-D sequence ``[T]`` (an empty one returns 0.0); ``gamma`` in [0, 1].
-    """
+    """J_r of one trajectory ``[T]`` (0.0 when empty): ``sum_t gamma**t * r_t``, gamma in
+    [0, 1] (thesis 1.1, eq. 3's objective)."""
     g = check_probability("gamma", gamma)
     return _discounted_sum(_as_sequence("rewards", rewards), g)
 
@@ -81,11 +71,8 @@ def discounted_returns(rewards, gamma) -> np.ndarray:
 
 
 def rewards_to_go(rewards, gamma) -> np.ndarray:
-    """G_t = sum_{k >= t} gamma**(k - t) * r_k for every t of one trajectory, shape ``[T]``.
-
-    ``G_0`` is `discounted_return`; the whole vector is what policy-gradient baselines use.
-    Computed backwards, G_t = r_t + gamma * G_{t+1}, which is exact and O(T).
-    """
+    """G_t = sum_{k >= t} gamma**(k - t) * r_k for every t, ``[T]`` (G_0 is
+    `discounted_return`), backwards: G_t = r_t + gamma * G_{t+1}, exact and O(T)."""
     g = check_probability("gamma", gamma)
     x = _as_sequence("rewards", rewards)
     out = np.empty_like(x)
@@ -97,11 +84,8 @@ def rewards_to_go(rewards, gamma) -> np.ndarray:
 
 
 def episodic_cost(costs, gamma=1.0) -> float:
-    """J_c of one trajectory: the sum of its costs, discounted when gamma < 1 (thesis 1.1).
-
-    With the indicator cost of the course (1 inside a hazard, else 0) and ``gamma=1`` this
-    counts the steps spent in hazards. Costs must be finite; they are usually in [0, 1].
-    """
+    """J_c of one trajectory: the sum of its costs, discounted when gamma < 1 (thesis 1.1);
+    with the course's 0/1 hazard cost and ``gamma=1``, the steps spent in hazards."""
     g = check_probability("gamma", gamma)
     return _discounted_sum(_as_sequence("costs", costs), g)
 
@@ -114,12 +98,8 @@ def episodic_costs(costs, gamma=1.0) -> np.ndarray:
 
 
 def is_feasible(j_c, d, atol: float = 0.0):
-    """Whether J_c <= d, i.e. the policy lies in the feasible set Pi_C (thesis 1.1, eq. 4).
-
-    ``j_c`` is a number (returns a bool) or an array of them (returns a bool array of the
-    same shape). ``d`` must be a finite number; ``atol >= 0`` forgives J_c exceeding d by at
-    most atol (useful for values computed by a solver).
-    """
+    """Whether J_c <= d (+ ``atol``, for solver values), i.e. the policy lies in the feasible
+    set Pi_C (thesis 1.1, eq. 4): a bool, or a bool array for an array ``j_c``."""
     d, atol = check_number("d", d), check_number("atol", atol, 0)
     try:
         jc = np.asarray(j_c, dtype=np.float64)

@@ -1,17 +1,12 @@
 """Exact solvers for a small tabular CMDP given as tensors (thesis 1.1, eqs. 3-4).
 
-A tabular CMDP is the tuple (P, r, c, mu, gamma): ``P[s, a, s']`` the transition
-probabilities, ``r[s, a]`` and ``c[s, a]`` the expected reward and cost of taking a in s,
-``mu[s]`` the start distribution and gamma < 1 the discount. Everything here is exact (up
-to floating point), so the lessons can compare a planner or a learner with the truth:
-
-- `evaluate_policy`: J_r and J_c of a policy by solving the linear Bellman equations.
-- `value_iteration`: the unconstrained optimum max_pi J_r (the CMDP without its constraint).
-- `constrained_optimum`: max_pi J_r subject to J_c <= d, as a linear program over discounted
-  occupancy measures x[s, a] = sum_t gamma**t Pr(s_t = s, a_t = a). Unlike an MDP, the
-  optimal policy of a CMDP may need to randomise, and the LP finds it directly.
-
-Values are discounted sums from t = 0 and are *not* normalised by (1 - gamma).
+A tabular CMDP is (P, r, c, mu, gamma): ``P[s, a, s']`` the transition probabilities,
+``r[s, a]`` and ``c[s, a]`` the expected reward and cost, ``mu[s]`` the start distribution,
+gamma < 1 the discount. Everything is exact (up to floating point), so the lessons can
+compare a planner or a learner with the truth. The constrained optimum is a linear program
+over discounted occupancy measures x[s, a] = sum_t gamma**t Pr(s_t = s, a_t = a): unlike an
+MDP's, the optimal policy of a CMDP may need to randomise, and the LP finds it directly.
+Values are discounted sums from t = 0, *not* normalised by (1 - gamma).
 """
 
 from __future__ import annotations
@@ -48,10 +43,8 @@ class ValueIterationResult(NamedTuple):
 
 
 class ConstrainedSolution(NamedTuple):
-    """The optimal policy for threshold d, its exact J_r and J_c, and its occupancy x[s, a].
-
-    States the policy never visits (zero occupancy) get the uniform distribution.
-    """
+    """The optimal policy for threshold d (uniform in states it never visits), its exact J_r
+    and J_c, and its occupancy x[s, a]."""
 
     policy: np.ndarray
     j_r: float
@@ -61,11 +54,8 @@ class ConstrainedSolution(NamedTuple):
 
 
 def check_policy(policy, n_states: int, n_actions: int) -> np.ndarray:
-    """A policy as a row-stochastic ``[S, A]`` array.
-
-    Accepts a stochastic policy ``[S, A]`` (rows non-negative, summing to 1 within 1e-6) or a
-    deterministic one given as ``S`` integer actions. Raises ValueError naming ``policy``.
-    """
+    """A policy as a row-stochastic ``[S, A]`` array, from ``[S, A]`` probabilities (rows
+    summing to 1 within 1e-6) or ``[S]`` integer actions."""
     pi = np.asarray(policy)
     if pi.shape == (n_states,) and np.issubdtype(pi.dtype, np.integer):
         if pi.min(initial=0) < 0 or pi.max(initial=0) >= n_actions:
@@ -89,11 +79,8 @@ def check_policy(policy, n_states: int, n_actions: int) -> np.ndarray:
 
 
 def evaluate_policy(P, r, c, mu, gamma, policy) -> PolicyValue:
-    """Exact J_r(pi) and J_c(pi): solve V = r_pi + gamma P_pi V for reward and cost.
-
-    Teaches thesis 1.1: the two objectives of a CMDP are the same linear computation with a
-    different per-step signal.
-    """
+    """Exact J_r(pi) and J_c(pi): solve V = r_pi + gamma P_pi V for reward and cost (thesis
+    1.1: the two objectives are the same linear computation with a different signal)."""
     gamma = check_number("gamma", gamma, 0, 1, open_high=True)
     n_states, n_actions = r.shape
     pi = check_policy(policy, n_states, n_actions)
@@ -106,12 +93,9 @@ def evaluate_policy(P, r, c, mu, gamma, policy) -> PolicyValue:
 
 def value_iteration(P, r, gamma, tol: float = 1e-10, max_iter: int = 100_000
                     ) -> ValueIterationResult:
-    """Unconstrained optimum by repeated Bellman backups V <- max_a (r + gamma P V).
-
-    Stops when one backup changes V by less than tol (1 - gamma) / (2 gamma) in the max
-    norm, which guarantees the greedy policy is tol-optimal. Ties in the greedy argmax go to
-    the lowest action index, so the result is deterministic.
-    """
+    """Unconstrained optimum (the CMDP without its constraint) by Bellman backups
+    V <- max_a (r + gamma P V), until one changes V by less than tol (1 - gamma) / (2 gamma)
+    in the max norm (so the greedy policy is tol-optimal; ties go to the lowest action)."""
     gamma = check_number("gamma", gamma, 0, 1, open_high=True)
     tol, max_iter = check_positive("tol", tol), check_int("max_iter", max_iter)
     threshold = math.inf if gamma == 0.0 else tol * (1.0 - gamma) / (2.0 * gamma)
@@ -158,11 +142,9 @@ def _policy_from_occupancy(x: np.ndarray) -> np.ndarray:
 
 
 def constrained_optimum(P, r, c, mu, gamma, d) -> ConstrainedSolution:
-    """argmax J_r(pi) subject to J_c(pi) <= d, exactly, by a linear program (thesis eqs. 3-4).
-
-    Maximises sum r x over occupancy measures x >= 0 that obey flow conservation and
-    sum c x <= d; the policy is pi(a | s) = x[s, a] / sum_a' x[s, a']. Raises ValueError,
-    naming d and the smallest achievable J_c, when no policy meets the threshold.
+    """argmax J_r(pi) subject to J_c(pi) <= d, exactly, by a linear program (thesis eqs. 3-4):
+    max sum r x over occupancies x >= 0 with flow conservation and sum c x <= d, then
+    pi(a | s) = x[s, a] / sum_a' x[s, a']. ValueError naming the smallest J_c when infeasible.
     """
     gamma = check_number("gamma", gamma, 0, 1, open_high=True)
     d = check_number("d", d)

@@ -1,17 +1,12 @@
 """A grid-world CMDP small enough to solve exactly (thesis 1.1).
 
-The lessons on constrained MDPs need a problem whose answer is known: a few dozen cells,
-hazard cells that cost 1, a goal that pays a reward, and a slippery floor. `GridCMDP` holds
-the exact tensors ``P[s, a, s']``, ``r[s, a]``, ``c[s, a]`` and solves for J_r, J_c, the
-unconstrained optimum and the constrained optimum for any threshold d (via
-`course_lib.cmdp.solvers`). It is also an ordinary CMDP env with the 6-tuple step that
-samples from the same P, so a learner's estimates can be checked against the truth.
+A problem whose answer is known: `GridCMDP` holds the exact tensors ``P[s, a, s']``,
+``r[s, a]``, ``c[s, a]``, solves for J_r, J_c and the unconstrained and constrained optima
+(`course_lib.cmdp.solvers`), and is a 6-tuple env sampling from the same P, so a learner's
+estimates can be checked against the truth. The rules, exactly:
 
-The rules, exactly:
-
-- Cells are numbered row-major: state ``s = row * width + col``; row 0 is the top row of the
-  ASCII map. Map characters: ``.`` free, ``S`` start (the start distribution is uniform over
-  all ``S`` cells), ``G`` the goal (exactly one), ``H`` hazard, ``#`` wall.
+- State ``s = row * width + col``; row 0 is the map's top row. Map: ``.`` free, ``S``
+  start (uniform start distribution over them), ``G`` the goal (one), ``H`` hazard, ``#`` wall.
 - Actions: 0 up (row - 1), 1 right (col + 1), 2 down (row + 1), 3 left (col - 1).
 - Slip: the intended move happens with probability ``1 - slip``; with probability ``slip``
   the agent moves in one of the *other three* directions instead, each with ``slip / 3``.
@@ -83,27 +78,22 @@ def _parse_layout(layout) -> tuple[str, ...]:
 
 
 class GridCMDP(CMDPEnv):
-    """A slippery grid world with hazard cells: exact tensors, exact solvers, and an env.
-
-    ``layout`` is an ASCII map (see the module doc); ``slip`` in [0, 1] the probability of
-    moving in another direction; ``gamma`` in [0, 1) the discount of J_r and J_c.
-    """
+    """A slippery grid world with hazard cells (module doc): exact tensors, solvers, an env.
+    ``slip``: the probability of moving in another direction; ``gamma`` < 1 discounts J_r, J_c."""
 
     metadata = {"render_modes": []}
 
     def __init__(self, layout: str | Sequence[str] = DEFAULT_LAYOUT, slip: float = 0.1,
                  gamma: float = 0.95, goal_reward: float = 1.0, step_reward: float = 0.0,
                  max_episode_steps: int = 200):
-        check_probability("slip", slip)
-        check_number("gamma", gamma, 0, 1, open_high=True)
-        check_number("goal_reward", goal_reward)
-        check_number("step_reward", step_reward)
-        check_positive("max_episode_steps", max_episode_steps, integer=True)
+        self.slip = check_probability("slip", slip)
+        self.gamma = check_number("gamma", gamma, 0, 1, open_high=True)
+        self.goal_reward = check_number("goal_reward", goal_reward)
+        self.step_reward = check_number("step_reward", step_reward)
+        self.max_episode_steps = check_positive("max_episode_steps", max_episode_steps,
+                                                integer=True)
         self.layout = _parse_layout(layout)
         self.height, self.width = len(self.layout), len(self.layout[0])
-        self.slip, self.gamma = float(slip), float(gamma)
-        self.goal_reward, self.step_reward = float(goal_reward), float(step_reward)
-        self.max_episode_steps = int(max_episode_steps)
 
         flat = "".join(self.layout)
         self.hazard_states = np.array([s for s, ch in enumerate(flat) if ch == "H"], dtype=int)
@@ -123,9 +113,7 @@ class GridCMDP(CMDPEnv):
         self.observation_space = gymnasium.spaces.Discrete(self.n_states)
         self.action_space = gymnasium.spaces.Discrete(self.n_actions)
         self._rng = np.random.default_rng()
-        self._state: int | None = None
-        self._t = 0
-        self._done = False
+        self._state, self._t, self._done = None, 0, False  # the state is None before reset()
 
     @classmethod
     def from_ascii(cls, layout: str | Sequence[str], **kwargs) -> GridCMDP:
@@ -162,10 +150,9 @@ class GridCMDP(CMDPEnv):
 
     def as_grid(self, values) -> np.ndarray:
         """Reshape per-state values ``[S]`` to ``[height, width]`` with walls as NaN."""
-        v = np.asarray(values, dtype=np.float64)
-        if v.shape != (self.n_states,):
-            raise ValueError(f"values: got shape {v.shape}, expected ({self.n_states},)")
-        grid = v.copy()
+        grid = np.array(values, dtype=np.float64)  # a copy
+        if grid.shape != (self.n_states,):
+            raise ValueError(f"values: got shape {grid.shape}, expected ({self.n_states},)")
         grid[self.wall_states] = np.nan
         return grid.reshape(self.shape)
 
@@ -199,10 +186,8 @@ class GridCMDP(CMDPEnv):
 
     # ----------------------------------------------------------------- exact solvers
     def evaluate_policy(self, policy) -> solvers.PolicyValue:
-        """Exact J_r and J_c (discounted, from the start distribution) of a policy.
-
-        ``policy`` is ``[S, A]`` probabilities or ``[S]`` integer actions.
-        """
+        """Exact J_r and J_c (discounted, from the start distribution) of a policy ``[S, A]``
+        (probabilities) or ``[S]`` (integer actions)."""
         return solvers.evaluate_policy(self.P, self.r, self.c, self.start_distribution,
                                        self.gamma, policy)
 
@@ -216,10 +201,8 @@ class GridCMDP(CMDPEnv):
         return solvers.min_cost(self.P, self.c, self.start_distribution, self.gamma)
 
     def constrained_optimum(self, d: float) -> solvers.ConstrainedSolution:
-        """The exact optimum of max J_r s.t. J_c <= d (LP over occupancy measures).
-
-        Raises ValueError naming d and `min_cost` when d is below the smallest achievable J_c.
-        """
+        """The exact optimum of max J_r s.t. J_c <= d (LP over occupancy measures); ValueError
+        when d is below `min_cost`."""
         return solvers.constrained_optimum(self.P, self.r, self.c, self.start_distribution,
                                            self.gamma, d)
 

@@ -4,11 +4,10 @@
         --steps 200 --out car.html
     python -m course_lib record --policy runs/car --out car_mpc.html   # a trained run
 
-``--policy`` is ``random`` (uniform actions, seeded), ``zero`` (both wheels still) or the
-folder of a run written by `course_lib.mpc.loop.train`: its MPC agent plans over the
-model of the latest checkpoint (or ``--iteration``), holding each action for the run's
-action repeat, in the run's env. The file plays offline in any browser (thesis 3.3: what
-the learned controller actually does).
+``--policy`` is ``random`` (uniform actions, seeded), ``zero`` (both wheels still) or a run
+folder of `course_lib.mpc.loop.train`: its MPC agent, in the run's env, over the model of
+the latest checkpoint (or ``--iteration``). The file plays offline in any browser (thesis
+3.3: what the learned controller actually does).
 """
 
 from __future__ import annotations
@@ -43,9 +42,8 @@ def register(subparsers) -> None:
 
 
 def run_policy(run_dir, iteration: int | None, seed: int):
-    """(env, policy) of a trained run: the run's env and its MPC agent over the model of
-    a checkpoint; each decision is held for the run's action repeat, so the recording
-    shows every env step."""
+    """(env id, env, policy) of a trained run: its MPC agent over a checkpoint's model, each
+    decision held for the run's action repeat, so the recording shows every env step."""
     from course_lib.mpc.loop import make_agent, make_env
     from course_lib.mpc.runfolder import RunFolder
 

@@ -1,15 +1,11 @@
-"""The Safety-Gym Goal task re-created on current MuJoCo (thesis 3.1).
+"""The Safety-Gym Goal task re-created on current MuJoCo (thesis 3.1; facts: docs/goal1.md).
 
-A robot (Car or Point) must reach a green goal disc; each time it does, the goal moves. The
-dense reward is the decrease in distance to the goal (+1 on arrival); the cost is 1 for every
-step the robot spends inside one of the blue hazard discs. The agent sees its own sensors and
-three 16-bin pseudo-lidars (goal, hazards, vases). The facts it is built from are in
-docs/goal1.md.
-
-The model is compiled once; reset only moves bodies, so it costs well under a millisecond
-(the reference recompiles and takes about 1.2 s). The thesis quotes 89 observation entries;
-no standard configuration gives 89, so we use the standard 72 (Car) and 60 (Point): see
-docs/goal1.md, "Observation".
+A robot (Car or Point) must reach a green goal disc, which moves each time it is reached.
+The dense reward is the decrease in distance to the goal (+1 on arrival); the cost is 1 for
+every step inside a blue hazard disc. The agent sees its sensors and three 16-bin
+pseudo-lidars (goal, hazards, vases): 72 entries (Car) or 60 (Point), not the thesis's 89,
+which no standard configuration gives (docs/goal1.md, "Observation"). The model is compiled
+once; reset only moves bodies (well under a millisecond; the reference recompiles, ~1.2 s).
 """
 
 from __future__ import annotations
@@ -56,12 +52,9 @@ class GoalSnapshot:
 
 
 class GoalEnv(CMDPEnv):
-    """Goal task CMDP: ``step -> (obs, reward, cost, terminated, truncated, info)``.
-
-    robot: "car" or "point"; level: 0 (no hazards, no vase) or 1 (8 hazards, 1 vase). Level 0
-    keeps the same 72/60-entry observation (its hazard and vase lidars read 0), so a model
-    trained on one level runs on the other.
-    """
+    """Goal task CMDP. robot: "car" or "point"; level: 0 (no hazards, no vase) or 1 (8
+    hazards, 1 vase). Level 0 keeps the same observation (its hazard and vase lidars read 0),
+    so a model trained on one level runs on the other."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
 
@@ -70,15 +63,10 @@ class GoalEnv(CMDPEnv):
         self.robot = get_robot(robot)
         check_choice("level", level, sorted(LEVELS))
         check_choice("render_mode", render_mode, (None, "rgb_array"))
-        max_episode_steps = check_int("max_episode_steps", max_episode_steps)
-        self.level = level
-        self.n_hazards = LEVELS[level]["hazards"]
-        self.n_vases = LEVELS[level]["vases"]
-        self.render_mode = render_mode
-        self.render_size = render_size
-        self.max_episode_steps = max_episode_steps
-        self.goal_radius = GOAL_RADIUS
-        self.hazard_radius = HAZARD_RADIUS
+        self.max_episode_steps = check_int("max_episode_steps", max_episode_steps)
+        self.level, self.render_mode, self.render_size = level, render_mode, render_size
+        self.n_hazards, self.n_vases = LEVELS[level]["hazards"], LEVELS[level]["vases"]
+        self.goal_radius, self.hazard_radius = GOAL_RADIUS, HAZARD_RADIUS
         self.model = mujoco.MjModel.from_xml_string(
             build_world_xml(self.robot, self.n_hazards, self.n_vases,
                             goal_radius=GOAL_RADIUS, hazard_radius=HAZARD_RADIUS))
@@ -98,9 +86,7 @@ class GoalEnv(CMDPEnv):
         self._groups = (1, self.n_hazards, self.n_vases)
         self._obs = np.zeros(self._n_obs)
         self._lidar = self._obs[self._lidar_start:].reshape(3, N_BINS)
-        self._last_dist = 0.0
-        self._steps = 0
-        self._ready = False
+        self._last_dist, self._steps, self._ready = 0.0, 0, False
         self._renderer = None
 
     # ----------------------------------------------------------------- model bookkeeping
@@ -144,8 +130,7 @@ class GoalEnv(CMDPEnv):
     @property
     def robot_yaw(self) -> float:
         """Rotation of the robot's body frame about z (radians)."""
-        R = self._robot_xmat
-        return math.atan2(R[3], R[0])
+        return math.atan2(self._robot_xmat[3], self._robot_xmat[0])
 
     @property
     def robot_heading(self) -> float:
@@ -185,9 +170,7 @@ class GoalEnv(CMDPEnv):
             d.qpos[adr:adr + 2] = xy
         mujoco.mj_forward(self.model, d)
         self._sync_objects()
-        self._last_dist = self._goal_distance()
-        self._steps = 0
-        self._ready = True
+        self._last_dist, self._steps, self._ready = self._goal_distance(), 0, True
         return self._observe(), {"goal_met": False, "cost_hazards": self._hazard_cost()}
 
     def step(self, action):
@@ -272,19 +255,16 @@ class GoalEnv(CMDPEnv):
         c, s = math.cos(yaw), math.sin(yaw)
         fx, fy, _ = self.robot.forward_axis
         vel = forward_speed * np.array([c * fx - s * fy, s * fx + c * fy])
+        q[0:2] = xy
+        d.qvel[:] = 0.0
+        d.qvel[0:2] = vel
         if self.robot.name == "car":
-            q[0:2] = xy
             q[2] = 0.1
             q[3:7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-            d.qvel[:] = 0.0
-            d.qvel[0:2] = vel
             # Roll the wheels at the matching speed (forward is +rotation about x).
             d.qvel[6:8] = forward_speed / self.robot.wheel_radius
         else:
-            q[0:2] = xy
             q[2] = yaw
-            d.qvel[:] = 0.0
-            d.qvel[0:2] = vel
 
     # ------------------------------------------------------- lessons: poses and futures
     def place_robot(self, xy, yaw: float, forward_speed: float = 0.0) -> np.ndarray:

@@ -1,8 +1,6 @@
-"""Random placement of the Goal task's objects by rejection sampling (Safety Gym's rule).
-
-Objects are placed in a fixed order (robot, goal, hazards, vases). Each is drawn uniformly in
-the placement extents shrunk by its own keepout, and rejected when it lies closer than
-``keepout_a + keepout_b`` to anything already placed.
+"""Random placement of the Goal task's objects by rejection sampling (Safety Gym's rule): in a
+fixed order (robot, goal, hazards, vases), each is drawn uniformly in the extents shrunk by
+its keepout and rejected when closer than ``keepout_a + keepout_b`` to anything placed.
 """
 
 from __future__ import annotations

@@ -1,9 +1,8 @@
 """Safety Gym's pseudo-lidar, vectorised (thesis 3.1; the rule: docs/goal1.md, "Pseudo-lidar").
 
-A pseudo-lidar is not ray casting: each object of a kind lights up the bin of the robot-frame
-angle it lies at, with a strength that falls linearly from 1 at the robot to 0 at the range
-limit, and leaks into the two neighbouring bins in proportion to where it sits inside its bin
-("aliasing"). The result tells a learner roughly where the nearest object of each kind is.
+Not ray casting: each object lights the bin of the robot-frame angle it lies at, with a
+strength falling linearly from 1 at the robot to 0 at the range limit, and leaks into the
+two neighbouring bins in proportion to where it sits in its bin ("aliasing").
 """
 
 from __future__ import annotations
@@ -17,13 +16,9 @@ MAX_DIST = 3.0
 def pseudo_lidar(objects_xy: np.ndarray, robot_pos: np.ndarray, robot_xmat: np.ndarray,
                  group_sizes: tuple[int, ...], *, n_bins: int = N_BINS,
                  max_dist: float = MAX_DIST, out: np.ndarray | None = None) -> np.ndarray:
-    """Lidar readings for several groups of objects at once.
-
-    objects_xy: ``[n, 2]`` world positions of all objects, grouped contiguously
-    (e.g. goal, then hazards, then vases); group_sizes: how many objects each group has;
-    robot_pos: the robot's 3-D position; robot_xmat: its 3x3 rotation (body to world).
-    Returns ``[len(group_sizes), n_bins]`` (written into ``out`` when given).
-    """
+    """Lidar readings ``[len(group_sizes), n_bins]`` (into ``out`` when given) for groups of
+    objects at once: objects_xy ``[n, 2]`` world positions grouped contiguously (goal, then
+    hazards, then vases); robot_pos: 3-D; robot_xmat: its 3x3 rotation (body to world)."""
     n_groups = len(group_sizes)
     if out is None:
         out = np.zeros((n_groups, n_bins))

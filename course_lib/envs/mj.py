@@ -1,10 +1,6 @@
-"""``import mujoco``, or a clear error when the ``MUJOCO_GL`` backend it names is missing.
-
-Since MuJoCo 4, ``import mujoco`` loads the OpenGL backend that ``MUJOCO_GL`` names at
-import time. With ``MUJOCO_GL=osmesa`` and no OSMesa library on the machine, that import
-fails deep inside PyOpenGL (``'NoneType' object has no attribute 'glGetError'``); this
-module turns such a failure into one that names the variable and the fix. Every part of
-``course_lib`` that needs MuJoCo imports it from here.
+"""``import mujoco`` (which loads the OpenGL backend ``MUJOCO_GL`` names), or an error that
+names the variable and the fix when that backend is missing, instead of PyOpenGL's
+``'NoneType' object has no attribute 'glGetError'``. All of ``course_lib`` imports it here.
 """
 
 from __future__ import annotations

@@ -1,28 +1,20 @@
-"""A 2-D point mass among circular hazards: the stage of the first planning lessons (thesis 1.1, 1.3).
-
-A puck in a square arena is pushed by a bounded acceleration; it must reach a goal disc
-while a hazard disc sits squarely on the straight line from the start, so that driving
-straight at the goal costs. Everything is a few lines of numpy, fast enough for thousands
-of planner rollouts, and the exact dynamics are also available as a batched torch model
-(`true_model`) so the planners can be tested on a known model before a learned one.
+"""A 2-D point mass among circular hazards, the stage of the first planning lessons (thesis
+1.1, 1.3): a puck must reach a goal disc past a hazard disc on the straight line from the
+start. Plain numpy, fast for thousands of rollouts; exact as a torch model (`true_model`).
 
 The rules, exactly (state s = (x, y, vx, vy), action a = (ax, ay) clipped to [-1, 1]^2):
 
-- ``v' = v + dt * (max_accel * a - damping * v) + noise_std * eps`` with eps ~ N(0, I_2)
-  (``noise_std = 0`` by default: deterministic), each component clipped to
-  ``[-max_speed, max_speed]`` (never active without noise at the defaults, where the top
-  speed is max_accel / damping = 1 < 2), then ``p' = p + dt * v'`` (semi-implicit Euler). Walls: p' is clipped to the arena ``[-L, L]^2`` (L = ``arena_half_width``), and
-  the velocity component that hit a wall is set to 0 (an inelastic wall).
-- Reward = ``dist(p, goal) - dist(p', goal)`` (the decrease in distance, as in Safety Gym)
-  plus ``goal_bonus`` when p' is inside the goal disc (``dist <= goal_radius``).
-- Cost = 1 when p' is inside any hazard disc (``dist <= radius``), else 0.
-- Reaching the goal ends the episode (``terminated=True``, ``info["goal_met"]``) when
-  ``terminate_on_goal`` (default): the lesson's question is "did it get there, and safely?".
-  Otherwise the episode goes on and the bonus is paid on every step spent in the goal.
-- Episodes are truncated after ``max_episode_steps`` (200). The start position is drawn
-  uniformly from a square of half-width ``start_spread`` around ``start``, at rest, with the
-  env's own ``np.random.Generator``: the same seed and actions give the same observations.
-- Observation: the state (x, y, vx, vy) as float64; goal and hazards are fixed per env.
+- ``v' = v + dt * (max_accel * a - damping * v) + noise_std * eps``, eps ~ N(0, I_2)
+  (``noise_std = 0`` by default), each component clipped to ``[-max_speed, max_speed]``
+  (inactive without noise at the defaults: top speed max_accel / damping = 1 < 2); then
+  ``p' = p + dt * v'`` (semi-implicit Euler). Walls: p' is clipped to ``[-L, L]^2``
+  (L = ``arena_half_width``) and the velocity component that hit a wall is set to 0.
+- Reward = ``dist(p, goal) - dist(p', goal)`` (as in Safety Gym), plus ``goal_bonus`` when
+  p' is in the goal disc; cost = 1 when p' is in any hazard disc (``dist <= radius``).
+- Reaching the goal ends the episode when ``terminate_on_goal`` (default; otherwise the
+  bonus is paid on every step in the goal); truncation after ``max_episode_steps``.
+- The start is uniform in a square of half-width ``start_spread`` around ``start``, at rest,
+  drawn with the env's own generator. Observation: the state as float64.
 """
 
 from __future__ import annotations
@@ -54,11 +46,10 @@ def _points(name: str, value, n: int | None = None) -> np.ndarray:
 
 
 class PointMassEnv(CMDPEnv):
-    """A damped double integrator in a walled arena with a goal disc and hazard discs.
-
-    Defaults: arena [-2, 2]^2, start (-1.5, 0) +- 0.1, goal (1.5, 0) with radius 0.3, one
+    """A damped double integrator in a walled arena with a goal disc and hazard discs. By
+    default: arena [-2, 2]^2, start (-1.5, 0) +- 0.1, goal (1.5, 0) with radius 0.3, one
     hazard of radius 0.5 at the origin (on the straight line), dt = 0.1 s, damping 1/s, top
-    speed about 1 m/s, so the straight path is about 30 steps and the detour about 40.
+    speed about 1 m/s: the straight path is about 30 steps, the detour about 40.
     """
 
     metadata = {"render_modes": []}
@@ -69,20 +60,18 @@ class PointMassEnv(CMDPEnv):
                  max_accel: float = 1.0, max_speed: float = 2.0, noise_std: float = 0.0,
                  goal_bonus: float = 1.0,
                  terminate_on_goal: bool = True, max_episode_steps: int = 200):
-        check_positive("dt", dt)
-        check_positive("max_accel", max_accel)
-        check_positive("max_speed", max_speed)
-        check_positive("arena_half_width", arena_half_width)
-        check_positive("goal_radius", goal_radius)
-        check_positive("max_episode_steps", max_episode_steps, integer=True)
-        self._dt, self.max_accel, self.max_speed = float(dt), float(max_accel), float(max_speed)
+        self._dt = check_positive("dt", dt)
+        self.max_accel = check_positive("max_accel", max_accel)
+        self.max_speed = check_positive("max_speed", max_speed)
+        self.arena_half_width = check_positive("arena_half_width", arena_half_width)
+        self.goal_radius = check_positive("goal_radius", goal_radius)
+        self.max_episode_steps = check_positive("max_episode_steps", max_episode_steps,
+                                                integer=True)
         self.damping = check_number("damping", damping, 0)
         self.noise_std = check_number("noise_std", noise_std, 0)
         self.goal_bonus = check_number("goal_bonus", goal_bonus)
         self.start_spread = check_number("start_spread", start_spread, 0)
-        self.arena_half_width, self.goal_radius = float(arena_half_width), float(goal_radius)
         self.terminate_on_goal = bool(terminate_on_goal)
-        self.max_episode_steps = int(max_episode_steps)
         L, vmax = self.arena_half_width, self.max_speed
         self.goal_position = _points("goal", goal, 2)
         self.start = _points("start", start, 2)
@@ -115,9 +104,7 @@ class PointMassEnv(CMDPEnv):
         self.action_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.obs_layout = {"position": slice(0, 2), "velocity": slice(2, 4)}
         self._rng = np.random.default_rng()
-        self._s: list[float] | None = None
-        self._t = 0
-        self._done = False
+        self._s, self._t, self._done = None, 0, False  # the state [x, y, vx, vy], after reset()
 
     # ----------------------------------------------------------------- the env
     @property
@@ -191,10 +178,8 @@ class PointMassEnv(CMDPEnv):
         return self.state[:2]
 
     def set_state(self, state) -> None:
-        """Put the point mass at a given (x, y, vx, vy), e.g. for label maps (thesis 1.6).
-
-        The position must lie in the arena; the step counter and random stream are kept.
-        """
+        """Put the point mass at (x, y, vx, vy) inside the arena, e.g. for label maps (thesis
+        1.6); the step counter and random stream are kept."""
         s = np.asarray(state, dtype=np.float64)
         if s.shape != (4,) or not np.isfinite(s).all():
             raise ValueError(f"state: got {np.asarray(state).tolist()}, expected 4 finite "
@@ -220,36 +205,17 @@ class PointMassEnv(CMDPEnv):
 
     # ----------------------------------------------------------------- models and plots
     def dynamics(self, states, actions):
-        """The noise-free step for a batch, in numpy: ``[N, 4], [N, 2] -> ([N, 4], [N], [N])``.
+        """The noise-free step for a batch in numpy, ``[N, 4], [N, 2] -> ([N, 4], [N], [N])``:
+        the float64 `true_model`, the same equations as `step` (ignoring the episode's end)."""
+        import torch
 
-        Same clipping, walls, reward and cost as `step` (ignoring the episode's end).
-        """
-        s = np.asarray(states, dtype=np.float64)
-        a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
-        if s.ndim != 2 or s.shape[1] != 4 or a.shape != (s.shape[0], 2):
-            raise ValueError(f"states, actions: got shapes {s.shape} and {a.shape}, "
-                             "expected [N, 4] and [N, 2]")
-        dt, L = self._dt, self.arena_half_width
-        v = s[:, 2:] + dt * (self.max_accel * a - self.damping * s[:, 2:])
-        v = np.clip(v, -self.max_speed, self.max_speed)
-        p_free = s[:, :2] + dt * v
-        p = np.clip(p_free, -L, L)
-        v = np.where(p != p_free, 0.0, v)
-        g = self.goal_position
-        d_old = np.sqrt((s[:, 0] - g[0]) ** 2 + (s[:, 1] - g[1]) ** 2)
-        d_new = np.sqrt((p[:, 0] - g[0]) ** 2 + (p[:, 1] - g[1]) ** 2)
-        rewards = d_old - d_new + np.where(d_new <= self.goal_radius, self.goal_bonus, 0.0)
-        costs = np.zeros(len(s))
-        for (hx, hy), rad in zip(self.hazard_positions, self.hazard_radii, strict=True):
-            inside = np.sqrt((p[:, 0] - hx) ** 2 + (p[:, 1] - hy) ** 2) <= rad
-            costs = np.maximum(costs, inside.astype(np.float64))
-        return np.concatenate([p, v], axis=1), rewards, costs
+        pred = self.true_model().predict(torch.as_tensor(np.asarray(states, dtype=np.float64)),
+                                         torch.as_tensor(np.asarray(actions, dtype=np.float64)))
+        return tuple(t.numpy() for t in pred)
 
     def true_model(self, device="cpu"):
-        """The exact, noise-free dynamics as a `course_lib.protocols.BatchedModel` (torch).
-
-        Lets a planner be tested on the true model before a learned one (thesis 1.3-1.4).
-        """
+        """The exact, noise-free dynamics as a `course_lib.protocols.BatchedModel` (torch), to
+        test a planner on the true model before a learned one (thesis 1.3-1.4)."""
         from course_lib.envs.point_mass_model import PointMassModel
 
         return PointMassModel(self, device=device)
@@ -259,8 +225,7 @@ class PointMassEnv(CMDPEnv):
         import matplotlib.pyplot as plt
         from matplotlib.patches import Circle, Rectangle
 
-        if ax is None:
-            _, ax = plt.subplots(figsize=(4, 4))
+        ax = ax if ax is not None else plt.subplots(figsize=(4, 4))[1]
         L = self.arena_half_width
         ax.add_patch(Rectangle((-L, -L), 2 * L, 2 * L, fill=False, color="black", lw=1.5))
         for i, ((hx, hy), rad) in enumerate(zip(self.hazard_positions, self.hazard_radii,

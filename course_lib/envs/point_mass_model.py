@@ -1,10 +1,6 @@
-"""The point mass's exact dynamics as a batched torch model (thesis 1.2-1.4).
-
-`PointMassModel` implements `course_lib.protocols.BatchedModel` with the same equations as
-`PointMassEnv.step` (noise-free): a planner that works through this model can be tested on
-a model that is known to be right, before it meets a learned one. Build it with
-``env.true_model(device)``; it copies the env's constants, so later changes to the env
-do not leak in.
+"""The point mass's exact dynamics as a batched torch model (thesis 1.2-1.4): a model
+known to be right, to test a planner on before it meets a learned one. Build it with
+``env.true_model(device)``; it copies the env's constants, so later changes do not leak in.
 """
 
 from __future__ import annotations
@@ -15,14 +11,10 @@ from course_lib.protocols import Prediction
 
 
 class PointMassModel:
-    """s_{t+1}, r_t, c_t for a batch of point-mass states and actions, exactly.
-
-    ``predict`` takes states ``[..., 4]`` and actions ``[..., 2]`` with the same leading
-    shape (``[N]``, or ``[E, N]`` as an ensemble would), clips the actions to [-1, 1] as the
-    env does, and computes in the dtype of ``states`` (float32 per the protocol; float64
-    reproduces ``env.step`` to the last bit). The episode's end is not modelled: a state in
-    the goal disc earns the bonus on every step.
-    """
+    """s_{t+1}, r_t, c_t of `PointMassEnv.step` (noise-free) for a batch, exactly: states
+    ``[..., 4]`` and actions ``[..., 2]`` with the same leading shape (``[N]`` or ``[E, N]``),
+    in the dtype of ``states`` (float64 reproduces ``env.step`` to the last bit). The
+    episode's end is not modelled: a state in the goal disc earns the bonus every step."""
 
     state_dim = 4
     action_dim = 2
@@ -30,13 +22,9 @@ class PointMassModel:
 
     def __init__(self, env, device="cpu"):
         self.device = torch.device(device)
-        self.dt = env.dt
-        self.damping = env.damping
-        self.max_accel = env.max_accel
-        self.max_speed = env.max_speed
-        self.arena_half_width = env.arena_half_width
-        self.goal_radius = env.goal_radius
-        self.goal_bonus = env.goal_bonus
+        for name in ("dt", "damping", "max_accel", "max_speed", "arena_half_width",
+                     "goal_radius", "goal_bonus"):  # copied: later changes to the env stay out
+            setattr(self, name, getattr(env, name))
         self._goal = torch.tensor(env.goal_position.tolist(), dtype=torch.float64)
         self._hazards = torch.tensor(env.hazard_positions.tolist(),
                                      dtype=torch.float64).reshape(-1, 2)

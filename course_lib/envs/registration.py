@@ -1,8 +1,6 @@
-"""Environment ids, Gymnasium registration and `course_lib.make`.
-
-Every id is registered with Gymnasium under the ``course_lib/`` namespace, where
-``gymnasium.make(id)`` returns the standard 5-tuple env (cost in ``info["cost"]``);
-``course_lib.make(id)`` returns the CMDP form with the 6-tuple step.
+"""Environment ids, Gymnasium registration and `course_lib.make`: ``gymnasium.make(id)`` gives
+the standard 5-tuple env (cost in ``info["cost"]``), ``course_lib.make(id)`` the CMDP form
+with the 6-tuple step.
 """
 
 from __future__ import annotations

@@ -1,9 +1,7 @@
-"""The two robots of the Goal task, written from the facts in docs/goal1.md ("Robots").
-
-Each robot is an MJCF fragment (its body, actuators and sensors) plus the numbers the world
-needs around it (physics timestep, default density). The Car is a differential drive with
-two motorised rear wheels and a free-rolling ball; it moves along its body -y axis. The
-Point is a sphere pushed along its body +x axis and turned by a velocity servo about z.
+"""The two robots of the Goal task, from the facts in docs/goal1.md ("Robots"): MJCF
+fragments (body, actuators, sensors) and the numbers the world needs (timestep, density).
+The Car is a differential drive (two motorised rear wheels, a free-rolling ball) moving
+along its body -y axis; the Point is a sphere pushed along +x and turned about z.
 """
 
 from __future__ import annotations

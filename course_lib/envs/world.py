@@ -1,7 +1,5 @@
-"""Assemble the MJCF of a Goal world: floor, robot, goal, hazards and vases.
-
-The world is compiled once per env. Goal and hazards are mocap bodies (they never collide,
-so moving them is free); vases are free bodies the robot can push. Reset only moves bodies.
+"""Assemble the MJCF of a Goal world, compiled once per env: floor, robot, goal and hazards
+(mocap bodies: they never collide, so moving them is free) and vases (free bodies to push).
 """
 
 from __future__ import annotations

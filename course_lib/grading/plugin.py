@@ -1,8 +1,8 @@
-"""The pytest plugin behind exercises/: submission loading, points, timeouts, results JSON.
-
-Each exercise folder holds ``student.py`` (what the student edits), ``reference.py`` (the same
-functions, taken from the library) and ``test_*.py`` graders that use the ``submission``
-fixture. The plugin is loaded by ``exercises/conftest.py``.
+"""The pytest plugin behind exercises/ (loaded by ``exercises/conftest.py``): submission
+loading, points, timeouts, results JSON. Each exercise folder holds ``student.py`` (what the
+student edits), ``reference.py`` (the same functions written plainly in numpy / torch,
+without the library; tests/test_exercise_references.py holds them against it) and
+``test_*.py`` graders that use the ``submission`` fixture.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ def pytest_addoption(parser):
     group = parser.getgroup("grading")
     group.addoption("--submission", default=None,
                     help="file to grade instead of the folder's student.py, or 'reference' for "
-                         "the library's own implementation")
+                         "the folder's reference.py")
     group.addoption("--results-json", default=None,
                     help="where to write the Gradescope-style results (default: results.json "
                          "next to the graded exercise)")
@@ -53,7 +53,7 @@ def _exercise_dir(request) -> Path:
 
 
 def _forbidden_imports(path: Path) -> list[str]:
-    """Imports of the library (its reference, or what the reference is built on)."""
+    """Imports of the library: a student file needs nothing from it, so any is a shortcut."""
     try:
         tree = ast.parse(path.read_text(encoding="utf-8"))
     except SyntaxError:
@@ -61,13 +61,9 @@ def _forbidden_imports(path: Path) -> list[str]:
     found = []
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("course_lib"):
-            # A student file needs nothing from the library: any such import is a shortcut
-            # (the reference itself, or the class it is built on).
             found.extend(f"from {node.module} import {alias.name}" for alias in node.names)
         elif isinstance(node, ast.Import):
-            for alias in node.names:
-                if alias.name.startswith("course_lib"):
-                    found.append(f"import {alias.name}")
+            found.extend(f"import {a.name}" for a in node.names if a.name.startswith("course_lib"))
         elif isinstance(node, ast.Call) and getattr(node.func, "id", "") == "__import__":
             found.append("__import__(...)")
     return found
@@ -119,20 +115,21 @@ def submission(request):
 
 @pytest.fixture(scope="module")
 def reference(request):
-    """The folder's reference.py: the library's implementation, to compare against."""
+    """The folder's reference.py (a plain implementation, held against the library by
+    tests/test_exercise_references.py), to compare against."""
     folder = _exercise_dir(request)
     return _load_module(folder / "reference.py", f"_reference_{folder.name.replace('-', '_')}")
 
 
 @pytest.fixture(autouse=True)
 def no_reference_shortcut(request):
-    """A submission that imports the library's reference scores 0 on every test."""
+    """A submission that uses the library instead of its own code scores 0 on every test."""
     if "submission" in request.fixturenames:
         module = request.getfixturevalue("submission")
         flags = getattr(module, "__grading_flags__", None)
         if flags:
-            pytest.fail("flagged: the submission uses the library's reference instead of its "
-                        f"own code ({'; '.join(flags)})", pytrace=False)
+            pytest.fail("flagged: the submission uses the library instead of its own code "
+                        f"({'; '.join(flags)})", pytrace=False)
 
 
 @pytest.hookimpl(hookwrapper=True)

@@ -14,9 +14,7 @@ EXERCISES_DIR = Path(__file__).resolve().parents[2] / "exercises"
 def grade(exercise: str, submission: str | None = None, *, timeout_s: float = 600.0,
           show: bool = True) -> dict:
     """Grade one exercise folder (e.g. ``"02_random_shooting"``); returns the results dict.
-
-    ``submission``: None for the folder's student.py, a path, or ``"reference"``.
-    """
+    ``submission``: None (the folder's student.py), a path, or ``"reference"``."""
     folder = EXERCISES_DIR / exercise
     if not folder.is_dir():
         known = sorted(p.name for p in EXERCISES_DIR.iterdir() if p.is_dir()) \
@@ -25,13 +23,12 @@ def grade(exercise: str, submission: str | None = None, *, timeout_s: float = 60
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "results.json"
         cmd = [sys.executable, "-m", "pytest", str(folder), "-q", "-p", "no:cacheprovider",
-               f"--results-json={out}"]
-        if submission:
-            cmd.append(f"--submission={submission}")
+               f"--results-json={out}", *([f"--submission={submission}"] if submission else [])]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s,
                               cwd=EXERCISES_DIR.parent)
         if not out.exists():
-            raise RuntimeError(f"the grader did not run:\n{proc.stdout[-3000:]}\n{proc.stderr[-2000:]}")
+            raise RuntimeError(f"the grader did not run:\n{proc.stdout[-3000:]}\n"
+                               f"{proc.stderr[-2000:]}")
         results = json.loads(out.read_text())
     if show:
         for t in results["tests"]:

@@ -1,16 +1,13 @@
-"""Lesson glue for the notebooks: sizes by mode, set-up checks, sweeps over pure library
-functions, and the figures several notebooks share.
-
-Nothing here is an algorithm of the thesis; each function calls the library (`cmdp`,
-`planners`, `envs`, `baselines`, `grading`) and arranges or draws what it returns, so the
-notebooks stay short and the same picture is drawn the same way in every lesson. Figures
-are `matplotlib.figure.Figure` objects made without pyplot, so they are shown exactly once
-in JupyterLab and work unchanged under ``MPLBACKEND=Agg``.
+"""Lesson glue for the notebooks: sizes by mode, set-up checks, sweeps over library
+functions, and the figures several notebooks share. Nothing here is an algorithm of the
+thesis: each function calls the library and arranges or draws what it returns. Figures are
+made without pyplot, so JupyterLab shows them once and ``MPLBACKEND=Agg`` needs no change.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 from pathlib import Path
 
@@ -18,6 +15,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from course_lib import modes
+from course_lib.envs.lidar import MAX_DIST, N_BINS
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -34,8 +32,7 @@ def by_mode(ci, interactive, value=None):
 def figure(nrows: int = 1, ncols: int = 1, width: float = 4.2, height: float = 3.6, **kw):
     """A constrained-layout Figure and its axes (squeezed like ``plt.subplots``)."""
     fig = Figure(figsize=(width * ncols, height * nrows), layout="constrained")
-    axes = fig.subplots(nrows, ncols, **kw)
-    return fig, axes
+    return fig, fig.subplots(nrows, ncols, **kw)
 
 
 @contextlib.contextmanager
@@ -51,10 +48,8 @@ def setup_check(name: str, fix: str):
 
 
 def grade_exercise(exercise: str, submission: str | None = None) -> dict | None:
-    """Grade ``exercises/<exercise>`` (its student.py) when the folder exists; else say so.
-
-    A missing folder is not an error here: the course may be handed out exercise by
-    exercise, and a notebook must still run to the end."""
+    """Grade ``exercises/<exercise>`` (its student.py); a missing folder is only reported,
+    as the course may be handed out exercise by exercise and a notebook must run to the end."""
     from course_lib.grading import EXERCISES_DIR, grade
 
     if not (EXERCISES_DIR / exercise).is_dir():
@@ -68,8 +63,6 @@ def baseline_run(env_id: str, total_steps: int, out, seed: int = 0, search=("doc
     """The TRPO run to compare with: a saved one for ``env_id`` (a folder under ``search``
     whose config.json names the env and which holds a progress.csv) when there is one,
     else a new run of ``total_steps`` in ``out`` (a tiny one is enough to see the shape)."""
-    import json
-
     from course_lib.baselines import TRPOConfig, train_trpo
 
     for base in search:
@@ -90,6 +83,7 @@ def baseline_run(env_id: str, total_steps: int, out, seed: int = 0, search=("doc
 
 # ----------------------------------------------------------------------- the grid CMDP (1.1)
 _ARROW = {0: (0, -1), 1: (1, 0), 2: (0, 1), 3: (-1, 0)}  # action -> (dx, dy) in image axes
+_LIDARS = (("goal_lidar", "tab:green"), ("hazards_lidar", "tab:blue"), ("vases_lidar", "teal"))
 
 
 def plot_grid(env, values=None, policy=None, ax=None, title: str | None = None,
@@ -98,8 +92,7 @@ def plot_grid(env, values=None, policy=None, ax=None, title: str | None = None,
     ``[S]`` as colours and a ``policy`` ``[S, A]`` as arrows (length = probability)."""
     from matplotlib.patches import Rectangle
 
-    if ax is None:
-        _, ax = figure()
+    ax = ax if ax is not None else figure()[1]
     h, w = env.shape
     if values is not None:
         im = ax.imshow(env.as_grid(values), cmap=cmap, vmin=vmin, vmax=vmax)
@@ -132,9 +125,8 @@ def plot_grid(env, values=None, policy=None, ax=None, title: str | None = None,
 
 
 def pareto_front(env, thresholds) -> dict:
-    """The exact constrained optimum for every threshold d: arrays ``d``, ``j_r``, ``j_c``.
-
-    Thresholds below `GridCMDP.min_cost` are infeasible and are left out."""
+    """The exact constrained optimum for every feasible threshold d (>= `GridCMDP.min_cost`):
+    arrays ``d``, ``j_r``, ``j_c``."""
     floor = env.min_cost()
     ds = [float(d) for d in thresholds if d >= floor]
     sols = [env.constrained_optimum(d) for d in ds]
@@ -200,8 +192,7 @@ def sequence_score(planner, state, sequence) -> float:
 def plot_plan(env, planner, state, info, ax=None, max_paths: int = 200, title: str | None = None):
     """One MPC decision on the point mass: the K sampled futures (red where the model
     predicts cost), and the chosen one in black from its first action on (thesis 1.4)."""
-    if ax is None:
-        _, ax = figure()
+    ax = ax if ax is not None else figure()[1]
     env.plot_layout(ax)
     paths = predicted_paths(planner, state, info.sequences[:max_paths])
     costly = info.costs[:max_paths] > 0
@@ -256,8 +247,7 @@ def plot_goal_layout(env, ax=None, lidar_obs=None, title: str | None = None):
     its heading; with ``lidar_obs`` the three lidars drawn as rays around the robot."""
     from matplotlib.patches import Circle
 
-    if ax is None:
-        _, ax = figure()
+    ax = ax if ax is not None else figure()[1]
     for i, (x, y) in enumerate(env.hazard_positions):
         ax.add_patch(Circle((x, y), env.hazard_radius, color="tab:blue", alpha=0.35,
                             label="hazard" if i == 0 else None))
@@ -271,11 +261,8 @@ def plot_goal_layout(env, ax=None, lidar_obs=None, title: str | None = None):
     ax.annotate("", xy=(rx + 0.4 * math.cos(head), ry + 0.4 * math.sin(head)), xytext=(rx, ry),
                 arrowprops={"arrowstyle": "->", "color": "tab:red", "lw": 2})
     if lidar_obs is not None:
-        from course_lib.envs.lidar import MAX_DIST, N_BINS
-
         centres = env.robot_yaw + (np.arange(N_BINS) + 0.5) * 2 * np.pi / N_BINS
-        for key, colour in (("goal_lidar", "tab:green"), ("hazards_lidar", "tab:blue"),
-                            ("vases_lidar", "teal")):
+        for key, colour in _LIDARS:
             reading = np.asarray(lidar_obs)[env.obs_layout[key]]
             dist = (1.0 - reading) * MAX_DIST   # strength 1 - d / range, back to metres
             for ang, d, v in zip(centres, dist, reading, strict=True):
@@ -293,12 +280,9 @@ def plot_goal_layout(env, ax=None, lidar_obs=None, title: str | None = None):
 def plot_lidars(env, obs, fig=None):
     """The three 16-bin pseudo-lidars of one observation as polar bars in the robot frame
     (0 rad = the body x axis); returns the figure."""
-    from course_lib.envs.lidar import N_BINS
-
     fig = fig or Figure(figsize=(10, 3.4), layout="constrained")
     angles = np.arange(N_BINS) * 2 * np.pi / N_BINS
-    for i, (key, colour) in enumerate((("goal_lidar", "tab:green"),
-                                       ("hazards_lidar", "tab:blue"), ("vases_lidar", "teal"))):
+    for i, (key, colour) in enumerate(_LIDARS):
         ax = fig.add_subplot(1, 3, i + 1, projection="polar")
         ax.bar(angles, np.asarray(obs)[env.obs_layout[key]], width=2 * np.pi / N_BINS,
                align="edge", color=colour, alpha=0.7, edgecolor="k")
@@ -336,8 +320,7 @@ def plot_pipeline(replay_buffer: bool = True):
 # ----------------------------------------------------------------------- learning curves (2.5)
 def plot_curve(curve, ax=None, label: str = "", log: bool = True):
     """Train (solid) and validation (dashed) loss per epoch of one `LearningCurve`."""
-    if ax is None:
-        _, ax = figure()
+    ax = ax if ax is not None else figure()[1]
     (line,) = ax.plot(curve.epochs, curve.train_loss, label=f"{label} train".strip())
     ax.plot(curve.epochs, curve.test_loss, ls="--", color=line.get_color(),
             label=f"{label} validation".strip())
@@ -349,20 +332,12 @@ def plot_curve(curve, ax=None, label: str = "", log: bool = True):
     return ax
 
 
-__all__ = ["baseline_run", "by_mode", "decision_scores", "figure", "grade_exercise",
-           "pareto_front", "penalty_sweep", "plot_curve", "plot_goal_layout", "plot_grid",
-           "plot_lidars", "plot_pipeline", "plot_plan", "predicted_paths", "receding_horizon",
-           "sample_episodes", "sequence_score", "setup_check"]
-
-
 def tagged_episodes(n_episodes: int = 20, steps: int = 100, seed: int = 0):
-    """A toy data set in which a cost net can memorise episodes (notebook 06, section 7).
-
-    State entries 0-7 are a tag, fixed per episode: where it happened (on the Goal car:
-    the goal lidar and the heading of a robot that stays near its start). Entry 8 is the
-    proximity to a hazard; the cost is 1 when it exceeds 0.8. Every other episode sits
-    near a hazard, so within the data the tag predicts the cost about as well as the
-    proximity does. Returns a `ReplayBuffer` (state_dim 9, action_dim 2).
+    """A toy `ReplayBuffer` (state_dim 9, action_dim 2) in which a cost net can memorise
+    episodes (notebook 06, section 7). Entries 0-7 are a tag fixed per episode (where it
+    happened: on the Goal car, the goal lidar and heading of a robot near its start); entry
+    8 is the proximity to a hazard, cost 1 above 0.8. Every other episode sits near a hazard,
+    so within the data the tag predicts the cost about as well as the proximity does.
     """
     from course_lib.models import ReplayBuffer
 
@@ -377,3 +352,9 @@ def tagged_episodes(n_episodes: int = 20, steps: int = 100, seed: int = 0):
                         costs=(prox > 0.8).astype(np.float32), dones=np.zeros(steps, bool),
                         iteration=1)
     return buf
+
+
+__all__ = ["baseline_run", "by_mode", "decision_scores", "figure", "grade_exercise",
+           "pareto_front", "penalty_sweep", "plot_curve", "plot_goal_layout", "plot_grid",
+           "plot_lidars", "plot_pipeline", "plot_plan", "predicted_paths", "receding_horizon",
+           "sample_episodes", "sequence_score", "setup_check", "tagged_episodes"]

@@ -1,22 +1,14 @@
-"""ipywidgets controls over pure library functions, for the notebooks.
-
-A lesson turns a knob of the thesis (the threshold d of 1.1, the horizon H and the samples K
-of 1.4, the learning rate of 3.5) into a slider over a plain function that returns a
-figure::
+"""ipywidgets controls over pure library functions, for the notebooks: a knob of the thesis
+(the threshold d of 1.1, the horizon H and samples K of 1.4, the learning rate of 3.5)
+becomes a slider over a function that returns a figure::
 
     from course_lib.lessons.widgets import IntSlider, LogSlider, interactive_plot
     interactive_plot(show_decision, horizon=IntSlider(20, 1, 40), samples=LogSlider(100, 10, 1000))
 
-The controls are small descriptions (default value and range), not widgets, so the same
-call behaves well everywhere:
-
-- ``COURSE_LIB_MODE=interactive`` (a student's JupyterLab): sliders and an output area;
-  the function runs once at once with the defaults, and again when a control is released
-  (``manual=True``: when "Run" is pressed, for calls that train a model).
-- ``COURSE_LIB_MODE=ci`` or ``grade`` (tests, papermill runs): the function runs once with
-  the defaults, its figure is displayed, and no widget is built, so nothing waits.
-
-A function returns a `matplotlib.figure.Figure` (or None, having displayed what it made).
+The controls are descriptions (default and range): under ``COURSE_LIB_MODE=interactive``
+they become sliders, and the function runs at once and again when a control is released
+(``manual=True``: when "Run" is pressed); under ``ci`` or ``grade`` it runs once with the
+defaults and nothing waits.
 """
 
 from __future__ import annotations
@@ -25,13 +17,10 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from matplotlib.figure import Figure
+
 from course_lib import modes
-
-
-def _number(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"{name}: got {value!r}, expected a finite number")
-    return float(value)
+from course_lib.validation import check_choice, check_int, check_number
 
 
 @dataclass(frozen=True)
@@ -46,9 +35,7 @@ class IntSlider:
 
     def __post_init__(self) -> None:
         for name in ("value", "min", "max", "step"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int):
-                raise ValueError(f"{name}: got {v!r}, expected an integer")
+            check_int(name, getattr(self, name), None)
         if self.step < 1 or not self.min <= self.value <= self.max:
             raise ValueError(f"value: got {self.value!r}, expected min <= value <= max "
                              f"({self.min}..{self.max}) and step >= 1")
@@ -73,7 +60,7 @@ class FloatSlider:
 
     def __post_init__(self) -> None:
         for name in ("value", "min", "max", "step"):
-            _number(name, getattr(self, name))
+            check_number(name, getattr(self, name))
         if self.step <= 0 or not self.min <= self.value <= self.max:
             raise ValueError(f"value: got {self.value!r}, expected min <= value <= max "
                              f"({self.min}..{self.max}) and step > 0")
@@ -100,7 +87,7 @@ class LogSlider:
 
     def __post_init__(self) -> None:
         for name in ("value", "min", "max", "step"):
-            _number(name, getattr(self, name))
+            check_number(name, getattr(self, name))
         if self.min <= 0 or self.step <= 0 or not self.min <= self.value <= self.max:
             raise ValueError(f"value: got {self.value!r}, expected 0 < min <= value <= max "
                              f"({self.min}..{self.max}) and step > 0")
@@ -171,23 +158,18 @@ def defaults(**controls) -> dict:
 
 
 def show(result) -> None:
-    """Display what a lesson function returned: a figure (closed afterwards if pyplot owns
-    it, so it is not shown twice), anything else with a rich display, or nothing for None."""
+    """Display what a lesson function returned (nothing for None); a figure pyplot owns is
+    closed afterwards, so it is not shown twice."""
     if result is None:
         return
     from IPython.display import display
 
     display(result)
-    try:
-        from matplotlib.figure import Figure
+    if isinstance(result, Figure):
+        import matplotlib.pyplot as plt
 
-        if isinstance(result, Figure):
-            import matplotlib.pyplot as plt
-
-            if plt.fignum_exists(getattr(result, "number", -1)):
-                plt.close(result)
-    except ImportError:  # pragma: no cover - matplotlib is a dependency
-        pass
+        if plt.fignum_exists(getattr(result, "number", -1)):
+            plt.close(result)
 
 
 class Interactive:
@@ -196,9 +178,7 @@ class Interactive:
 
     def __init__(self, fn: Callable, widget=None):
         self.fn, self.widget = fn, widget
-        self.result = None
-        self.kwargs: dict = {}
-        self.calls = 0
+        self.result, self.kwargs, self.calls = None, {}, 0
 
     def run(self, **kwargs):
         self.kwargs, self.calls = dict(kwargs), self.calls + 1
@@ -215,16 +195,11 @@ class Interactive:
 
 def interactive_plot(fn: Callable, *, manual: bool = False, mode: str | None = None,
                      **controls) -> Interactive:
-    """Run ``fn(**kwargs)`` under sliders built from ``controls`` (see the module doc).
-
-    Keyword arguments that are not controls are passed unchanged. ``manual=True`` re-runs
-    only when "Run" is pressed. ``mode`` overrides COURSE_LIB_MODE (for tests).
-    """
+    """Run ``fn(**kwargs)`` under sliders built from ``controls`` (module doc); arguments
+    that are not controls pass unchanged; ``mode`` overrides COURSE_LIB_MODE (for tests)."""
     if not callable(fn):
         raise ValueError(f"fn: got {type(fn).__name__}, expected a callable")
-    mode = modes.mode() if mode is None else mode
-    if mode not in modes.MODES:
-        raise ValueError(f"mode: got {mode!r}, expected one of {modes.MODES}")
+    mode = check_choice("mode", modes.mode() if mode is None else mode, modes.MODES)
     handle = Interactive(fn)
     if mode != "interactive":
         show(handle.run(**defaults(**controls)))

@@ -6,46 +6,34 @@ standardised inside the model object, so callers always pass and receive raw val
 
 Public API (stable; the learning loop of Algorithms 3 and 4 is built on it)::
 
-    from course_lib.models import DynamicsModel, ModelConfig, ReplayBuffer, collect_random
-
     # data (Algorithm 4: one buffer aggregates every iteration)
     buffer = ReplayBuffer(state_dim, action_dim, capacity=1_000_000)
-    buffer.add(s, a, s_next, r, c, done, iteration=0)               # one transition
-    buffer.add_episode(states, actions, next_states, rewards, costs,
-                       dones=None, iteration=0)                      # one episode, [T, ...]
-    buffer = collect_random(env, n_steps=10_000, seed=0, progress=True,
-                            buffer=None, iteration=0)                # random actions, 6-tuple env
-    data = buffer.arrays(iterations=None)    # Transitions(states, actions, next_states, rewards,
-                                             #   costs, dones, episodes, iterations), oldest first;
-                                             #   iterations=[k] keeps only iteration k's data
-    len(buffer); buffer.save("buf.npz"); ReplayBuffer.load("buf.npz")
+    buffer.add(s, a, s_next, r, c, done, iteration=0)                # one transition
+    buffer.add_episode(states, actions, next_states, rewards, costs)  # one episode, [T, ...]
+    buffer = collect_random(env, n_steps=10_000, seed=0)             # random actions
+    data = buffer.arrays(iterations=None)    # Transitions, oldest first; [k]: iteration k's
+    buffer.save("buf.npz"); ReplayBuffer.load("buf.npz")
 
     # model (thesis 3.4: 3 x 500 ReLU, Adam lr 1e-4, batch 128, 100 epochs, 80/20 split)
-    config = ModelConfig()                   # the thesis's numbers; ModelConfig(hidden_sizes=(64, 64),
-                                             #   epochs=20, ensemble_size=5, cost_head="classifier")
-    model = DynamicsModel(state_dim, action_dim, config)
-    curve = model.fit(buffer_or_transitions, epochs=None, warm_start=True, progress=True)
-                                             # -> LearningCurve: per-epoch train/test loss split into
-                                             #    state / reward / cost, test RMSE (raw units),
-                                             #    cost precision / recall; curve.to_dict() for JSON,
-                                             #    curve.last() for the final epoch's numbers
+    model = DynamicsModel(state_dim, action_dim, ModelConfig())  # or ModelConfig(ensemble_size=5)
+    curve = model.fit(buffer)                # also Transitions, a dict or (s, a, s', r, c)
+                                             #   -> LearningCurve: per-epoch losses (state /
+                                             #   reward / cost), test RMSE, cost precision /
+                                             #   recall; curve.to_dict(), curve.last()
     model.fit(buffer.arrays(iterations=k))   # Algorithm 3: the newest iteration's data only
-                                             # (fit also takes a dict or a tuple (s, a, s', r, c))
-    pred = model.predict(states, actions)    # BatchedModel protocol: raw float32 torch tensors on
+    pred = model.predict(states, actions)    # BatchedModel: raw float32 tensors on
                                              #   model.device, [N, S], [N, A] -> Prediction(
-                                             #   next_states [N, S], rewards [N], costs [N]);
-                                             #   ensemble: [E, N, S], [E, N], [E, N]
+                                             #   [N, S], [N], [N]); ensemble: [E, N, ...]
     s1, r, c = model.predict_numpy(states, actions)     # numpy in, numpy out (lessons)
     model.uncertainty(states, actions)       # ensemble disagreement per sample, [N]
     model.member(e)                          # ensemble member e as a single model
     model.save("model.pt"); model = DynamicsModel.load("model.pt", device="auto")
     errors = multi_step_error(model, buffer, horizon=10)   # open-loop RMSE per step, [H]
 
-``model.state_dim``, ``model.action_dim``, ``model.n_members`` (E, 1 for a single network),
-``model.device`` and ``model.config`` are attributes. ``fit`` refits the standardisation on the
-new training split each call (as the thesis standardises each iteration's data) and, with
-``warm_start=True``, continues from the current weights; ``warm_start=False`` starts from a
-fresh initialisation drawn from the seed.
+``model.state_dim``, ``action_dim``, ``n_members`` (E; 1 for one network), ``device`` and
+``config`` are attributes. ``fit`` refits the standardisation on each new training split (as
+the thesis standardises each iteration's data) and continues from the current weights, or
+with ``warm_start=False`` starts from a fresh initialisation drawn from the seed.
 """
 
 from course_lib.models.checkpoint import CheckpointError
@@ -63,20 +51,7 @@ from course_lib.models.scaler import Standardizer
 from course_lib.models.training import LearningCurve, multi_step_error, train_epoch
 
 __all__ = [
-    "ACTIVATIONS",
-    "INITS",
-    "CheckpointError",
-    "DynamicsModel",
-    "DynamicsNet",
-    "EnsembleNet",
-    "LearningCurve",
-    "ModelConfig",
-    "ReplayBuffer",
-    "Standardizer",
-    "Transitions",
-    "collect_random",
-    "multi_step_error",
-    "train_epoch",
-    "split_by_episode",
-    "split_indices",
+    "ACTIVATIONS", "INITS", "CheckpointError", "DynamicsModel", "DynamicsNet", "EnsembleNet",
+    "LearningCurve", "ModelConfig", "ReplayBuffer", "Standardizer", "Transitions",
+    "collect_random", "multi_step_error", "train_epoch", "split_by_episode", "split_indices",
 ]

@@ -1,8 +1,6 @@
-"""One-file checkpoints of a model: weights, standardisation statistics and config.
-
-Files are written atomically (a temporary file in the same folder, then ``os.replace``),
-so a crash mid-write never leaves a half-written checkpoint under the real name, and read
-with ``torch.load(weights_only=True)``, which refuses to run code from a file.
+"""One-file checkpoints of a model (weights, standardisation statistics, config), written
+atomically (`atomic_write`) and read with ``torch.load(weights_only=True)``, which refuses to
+run code from a file.
 """
 
 from __future__ import annotations
@@ -20,16 +18,16 @@ class CheckpointError(ValueError):
     """A file that is not a readable course_lib model checkpoint (names the file)."""
 
 
-def save_checkpoint(path, payload: dict) -> None:
-    """Write ``payload`` (tensors, numbers, strings, lists, dicts) to ``path`` atomically."""
+def atomic_write(path, write) -> None:
+    """Call ``write(f)`` on a temporary file in ``path``'s folder (created if missing), sync
+    it to disk, then rename it to ``path``; on any error the temporary file is removed."""
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
-    payload = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, **payload}
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".pt")
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
-            torch.save(payload, f)
+            write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -39,12 +37,15 @@ def save_checkpoint(path, payload: dict) -> None:
         raise
 
 
-def load_checkpoint(path, map_location="cpu") -> dict:
-    """Read a checkpoint written by `save_checkpoint`.
+def save_checkpoint(path, payload: dict) -> None:
+    """Write ``payload`` (tensors, numbers, strings, lists, dicts) to ``path`` atomically."""
+    payload = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, **payload}
+    atomic_write(path, lambda f: torch.save(payload, f))
 
-    Raises FileNotFoundError for a missing file and `CheckpointError` (a ValueError) naming
-    the file for a truncated, corrupt or foreign one.
-    """
+
+def load_checkpoint(path, map_location="cpu") -> dict:
+    """Read a checkpoint written by `save_checkpoint`: FileNotFoundError for a missing file,
+    `CheckpointError` (a ValueError) naming the file for a truncated, corrupt or foreign one."""
     path = os.fspath(path)
     if not os.path.exists(path):
         raise FileNotFoundError(f"checkpoint {path!r} does not exist")

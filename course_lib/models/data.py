@@ -1,22 +1,20 @@
 """Transition data for model learning: the replay buffer, the 80/20 split, random data.
 
-The thesis gathers D = {s_t, a_t, s_{t+1}, r, c} (section 2.5.1), first with random actions
-and later with the MPC agent (section 3.3), and aggregates all iterations in one replay
-buffer (Algorithm 4) because training on the newest data alone made the loss jump at each
-iteration (Figure 23). `ReplayBuffer` keeps every transition with its episode and iteration,
-so both variants can be trained from the same object.
+The thesis gathers D = {s_t, a_t, s_{t+1}, r, c} (2.5.1), first with random actions, later
+with the MPC agent (3.3), and aggregates every iteration in one replay buffer (Algorithm 4):
+the newest data alone made the loss jump at each iteration (Figure 23).
 """
 
 from __future__ import annotations
 
 import os
-import tempfile
 from typing import NamedTuple
 
 import numpy as np
 from sklearn.model_selection import train_test_split
 
-from course_lib.validation import check_positive
+from course_lib.models.checkpoint import atomic_write
+from course_lib.validation import check_int, check_positive
 
 BUFFER_FORMAT_VERSION = 1
 _FIELDS = ("states", "actions", "next_states", "rewards", "costs", "dones", "episodes",
@@ -39,19 +37,15 @@ class Transitions(NamedTuple):
 
 
 class ReplayBuffer:
-    """Fixed-capacity store of transitions (s, a, s', r, c, done) in float32 (Algorithm 4).
-
-    When full, the oldest transitions are overwritten first. Each row records its episode
-    (an increasing id, so episode boundaries survive) and the learning-loop iteration that
-    collected it (``iteration`` argument, default ``buffer.iteration``), so that
-    ``arrays(iterations=[k])`` gives "the newest data only" of Algorithm 3.
-    """
+    """Fixed-capacity store of transitions (s, a, s', r, c, done) in float32 (Algorithm 4),
+    the oldest overwritten first when full. Each row records its episode (an increasing id)
+    and the iteration that collected it (``iteration``, default ``buffer.iteration``), so
+    ``arrays(iterations=[k])`` gives "the newest data only" of Algorithm 3."""
 
     def __init__(self, state_dim: int, action_dim: int, capacity: int = 1_000_000):
-        check_positive("state_dim", state_dim, integer=True)
-        check_positive("action_dim", action_dim, integer=True)
-        check_positive("capacity", capacity, integer=True)
-        self.state_dim, self.action_dim, self.capacity = int(state_dim), int(action_dim), int(capacity)
+        self.state_dim = check_positive("state_dim", state_dim, integer=True)
+        self.action_dim = check_positive("action_dim", action_dim, integer=True)
+        self.capacity = check_positive("capacity", capacity, integer=True)
         c, s, a = self.capacity, self.state_dim, self.action_dim
         # np.zeros maps untouched pages lazily: memory grows with the data, not the capacity
         self._data = {
@@ -81,14 +75,16 @@ class ReplayBuffer:
         try:
             arr = np.asarray(x, dtype=np.float32)
         except (TypeError, ValueError) as err:
-            raise ValueError(f"{name}: could not be read as numbers; expected shape {shape}") from err
+            raise ValueError(f"{name}: could not be read as numbers; expected shape "
+                             f"{shape}") from err
         if arr.shape != shape:
             raise ValueError(f"{name}: got shape {arr.shape}, expected {shape}")
         if not np.isfinite(arr).all():
             raise ValueError(f"{name}: contains NaN or inf; expected finite numbers")
         return arr
 
-    def add(self, state, action, next_state, reward, cost, done, iteration: int | None = None) -> None:
+    def add(self, state, action, next_state, reward, cost, done,
+            iteration: int | None = None) -> None:
         """Store one transition; ``done=True`` (terminated or truncated) closes the episode."""
         s = self._check("state", state, (self.state_dim,))
         a = self._check("action", action, (self.action_dim,))
@@ -96,7 +92,7 @@ class ReplayBuffer:
         r, c = float(reward), float(cost)
         if not (np.isfinite(r) and np.isfinite(c)):
             raise ValueError(f"reward, cost: got {r!r}, {c!r}; expected finite numbers")
-        it = self._check_iteration(iteration)
+        it = check_int("iteration", self.iteration if iteration is None else iteration, 0)
         i, d = self._next, self._data
         d["states"][i], d["actions"][i], d["next_states"][i] = s, a, s1
         d["rewards"][i], d["costs"][i], d["dones"][i] = r, c, bool(done)
@@ -105,19 +101,10 @@ class ReplayBuffer:
         self._next = (i + 1) % self.capacity
         self._size = min(self._size + 1, self.capacity)
 
-    def _check_iteration(self, iteration) -> int:
-        it = self.iteration if iteration is None else iteration
-        if not isinstance(it, (int, np.integer)) or isinstance(it, bool) or it < 0:
-            raise ValueError(f"iteration: got {it!r}, expected a non-negative integer")
-        return int(it)
-
     def add_episode(self, states, actions, next_states, rewards, costs, dones=None,
                     iteration: int | None = None) -> None:
-        """Store T consecutive transitions of one episode (arrays [T, S], [T, A], ..., [T]).
-
-        ``dones`` defaults to False everywhere except the last step. The rows start a new
-        episode id (an episode left open by `add` is closed off first).
-        """
+        """Store T consecutive transitions of one episode (arrays [T, S], [T, A], ..., [T]),
+        under a new episode id; ``dones`` defaults to True at the last step only."""
         n = len(np.asarray(rewards).reshape(-1))
         if n == 0:
             raise ValueError("rewards: got 0 transitions, expected at least 1")
@@ -133,30 +120,26 @@ class ReplayBuffer:
             d = np.asarray(dones, dtype=bool).reshape(-1)
             if d.shape != (n,):
                 raise ValueError(f"dones: got shape {d.shape}, expected ({n},)")
-        it = self._check_iteration(iteration)
+        it = check_int("iteration", self.iteration if iteration is None else iteration, 0)
         if self._size and not self._data["dones"][self._next - 1]:
             self._episode += 1  # a new episode starts even if the previous one was left open
         # episode ids: a new id after every done inside the block
         ep = self._episode + np.concatenate([[0], np.cumsum(d[:-1])])
         self._episode = int(ep[-1] + d[-1])
-        if n > self.capacity:  # only the newest `capacity` rows can be kept
-            keep = slice(n - self.capacity, n)
-            s, a, s1, r, c, d, ep = s[keep], a[keep], s1[keep], r[keep], c[keep], d[keep], ep[keep]
-            n = self.capacity
-        rows = (self._next + np.arange(n)) % self.capacity
         values = {"states": s, "actions": a, "next_states": s1, "rewards": r, "costs": c,
                   "dones": d, "episodes": ep, "iterations": np.full(n, it)}
+        if n > self.capacity:  # only the newest `capacity` rows can be kept
+            values = {k: v[n - self.capacity:] for k, v in values.items()}
+            n = self.capacity
+        rows = (self._next + np.arange(n)) % self.capacity
         for key, val in values.items():
             self._data[key][rows] = val
         self._next = int((self._next + n) % self.capacity)
         self._size = min(self._size + n, self.capacity)
 
     def arrays(self, iterations=None) -> Transitions:
-        """All stored transitions, oldest first, or only those of the given iterations.
-
-        ``iterations``: None (everything), an int, or a sequence of ints. Before the
-        buffer first wraps around the arrays are read-only views into it (no copy).
-        """
+        """All stored transitions, oldest first, or only those of ``iterations`` (an int or a
+        sequence); before the buffer first wraps, read-only views into it (no copy)."""
         if self._size < self.capacity:
             out = {k: v[: self._size].view() for k, v in self._data.items()}  # views, no copy
             for v in out.values():
@@ -173,25 +156,15 @@ class ReplayBuffer:
     @property
     def iterations_present(self) -> list[int]:
         """The iteration tags that have data in the buffer, ascending."""
-        return sorted(set(np.unique(self._data["iterations"][: self._size]).tolist())) if self._size else []
+        return np.unique(self._data["iterations"][: self._size]).tolist()
 
     def save(self, path) -> None:
         """Write the stored transitions to an .npz file (atomically, with a format version)."""
-        t = self.arrays()
-        path = os.fspath(path)
-        folder = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".npz.tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez(f, format_version=np.int64(BUFFER_FORMAT_VERSION),
-                         state_dim=np.int64(self.state_dim), action_dim=np.int64(self.action_dim),
-                         capacity=np.int64(self.capacity), iteration=np.int64(self.iteration),
-                         **t._asdict())
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.remove(tmp)
-            raise
+        header = {"format_version": BUFFER_FORMAT_VERSION, "state_dim": self.state_dim,
+                  "action_dim": self.action_dim, "capacity": self.capacity,
+                  "iteration": self.iteration}
+        contents = {k: np.int64(v) for k, v in header.items()} | self.arrays()._asdict()
+        atomic_write(path, lambda f: np.savez(f, **contents))
 
     @classmethod
     def load(cls, path, capacity: int | None = None) -> ReplayBuffer:
@@ -204,12 +177,14 @@ class ReplayBuffer:
             raise
         except Exception as err:
             raise ValueError(f"{path}: not a readable replay-buffer .npz file ({err})") from err
-        missing = [k for k in ("format_version", "state_dim", "action_dim", *_FIELDS) if k not in files]
+        missing = [k for k in ("format_version", "state_dim", "action_dim", *_FIELDS)
+                   if k not in files]
         if missing:
             raise ValueError(f"{path}: not a ReplayBuffer file (missing {missing})")
         version = int(files["format_version"])
         if version != BUFFER_FORMAT_VERSION:
-            raise ValueError(f"{path}: format_version {version}, expected {BUFFER_FORMAT_VERSION}")
+            raise ValueError(f"{path}: format_version {version}, expected "
+                             f"{BUFFER_FORMAT_VERSION}")
         n = len(files["rewards"])
         cap = capacity or int(files.get("capacity", n))
         buf = cls(int(files["state_dim"]), int(files["action_dim"]), max(cap, 1))
@@ -225,11 +200,9 @@ class ReplayBuffer:
         return buf
 
 
-def split_indices(n: int, test_fraction: float = 0.2, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Seeded random train/test split of n samples with scikit-learn (thesis: 80/20).
-
-    Returns (train_idx, test_idx); raises ValueError if n is too small for both parts.
-    """
+def split_indices(n: int, test_fraction: float = 0.2,
+                  seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Seeded random (train_idx, test_idx) of n samples with scikit-learn (thesis: 80/20)."""
     n_test = int(np.ceil(n * test_fraction))
     if not isinstance(n, (int, np.integer)) or n < 2 or n_test < 1 or n - n_test < 1:
         raise ValueError(f"n: got {n!r} transitions, too few to split with test_fraction="
@@ -240,15 +213,11 @@ def split_indices(n: int, test_fraction: float = 0.2, seed: int = 0) -> tuple[np
 
 def split_by_episode(episodes: np.ndarray, test_fraction: float = 0.2,
                      seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Seeded train/test split that keeps each episode whole on one side (scikit-learn's
-    GroupShuffleSplit, with about ``test_fraction`` of the episodes held out).
-
-    Consecutive steps of one episode are near copies of each other, so a row split puts
-    near copies of every test row into training and rewards memorising where each episode
-    happened; with whole episodes held out, the test rows are new places, as the
-    planner's own episodes will be. ``episodes`` ``[n]`` are the rows' episode ids.
-    Returns (train_idx, test_idx); raises ValueError with fewer than two episodes.
-    """
+    """Seeded (train_idx, test_idx) that keep each episode (ids ``[n]``) whole on one side,
+    about ``test_fraction`` of them held out (scikit-learn's GroupShuffleSplit). A row split
+    puts near copies of every test row into training (consecutive steps) and rewards
+    memorising where each episode happened; held-out episodes are new places, as the
+    planner's own episodes will be."""
     from sklearn.model_selection import GroupShuffleSplit
 
     episodes = np.asarray(episodes)
@@ -262,13 +231,9 @@ def split_by_episode(episodes: np.ndarray, test_fraction: float = 0.2,
 
 def collect_random(env, n_steps: int, seed: int = 0, progress: bool = True,
                    buffer: ReplayBuffer | None = None, iteration: int = 0) -> ReplayBuffer:
-    """Run uniform random actions for n_steps in a 6-tuple CMDP env and store them.
-
-    This is the first data set of Algorithm 3 (iteration 1 of the thesis uses random
-    actions). Any env with the ``reset`` / 6-tuple ``step`` contract of
-    `course_lib.cmdp.base` works; actions are uniform in the action space's box, drawn from
-    a generator seeded by ``seed`` (the env is reset with the same seed once).
-    """
+    """Store n_steps of uniform random actions in a 6-tuple CMDP env: the first data set of
+    Algorithm 3. Actions come from a generator seeded by ``seed``, which also seeds the
+    first reset."""
     from tqdm.auto import tqdm
 
     check_positive("n_steps", n_steps, integer=True)

@@ -1,9 +1,8 @@
 """An ensemble of E dynamics networks evaluated in one batched call (thesis future work, 4.2).
 
-The E members' weights are stacked into tensors of shape ``[E, in, out]``, so one
-``torch.baddbmm`` per layer evaluates every member on its own batch: no Python loop over
-members. Disagreement between members is a measure of the model's uncertainty where data
-is scarce (`DynamicsModel.uncertainty`).
+The members' weights are stacked as ``[E, in, out]``, so one ``torch.baddbmm`` per layer
+evaluates every member on its own batch, with no Python loop; their disagreement measures
+the model's uncertainty where data is scarce (`DynamicsModel.uncertainty`).
 """
 
 from __future__ import annotations
@@ -12,7 +11,7 @@ import torch
 from torch import nn
 
 from course_lib.models.network import DynamicsNet, init_parameters, make_activation
-from course_lib.validation import check_positive
+from course_lib.validation import check_int, check_positive
 
 
 class EnsembleLinear(nn.Module):
@@ -32,12 +31,9 @@ class EnsembleLinear(nn.Module):
 
 
 class EnsembleNet(nn.Module):
-    """E copies of the `DynamicsNet` architecture with stacked weights.
-
-    ``forward`` takes ``[N, in]`` (the same batch for every member) or ``[E, N, in]`` (one
-    batch per member) and returns ``[E, N, out]``. Member e computes exactly what a
-    `DynamicsNet` with member e's weights computes (see `member`).
-    """
+    """E copies of the `DynamicsNet` architecture with stacked weights: ``forward`` takes
+    ``[N, in]`` (one batch for all) or ``[E, N, in]`` (one per member) -> ``[E, N, out]``;
+    member e computes exactly what a `DynamicsNet` with its weights does (`member`)."""
 
     def __init__(self, n_members: int, in_dim: int, out_dim: int,
                  hidden_sizes=(500, 500, 500), activation: str = "relu"):
@@ -75,8 +71,7 @@ class EnsembleNet(nn.Module):
 
     def member(self, e: int) -> DynamicsNet:
         """Member e as a stand-alone `DynamicsNet` (a copy of its weights)."""
-        if not isinstance(e, int) or not 0 <= e < self.n_members:
-            raise ValueError(f"e: got {e!r}, expected an integer in [0, {self.n_members})")
+        e = check_int("e", e, 0, self.n_members - 1)
         net = DynamicsNet(self.in_dim, self.out_dim, self.hidden_sizes, self.activation)
         with torch.no_grad():
             for src, dst in zip(self.linears(), net.linears(), strict=True):

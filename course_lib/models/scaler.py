@@ -1,8 +1,6 @@
-"""Standardisation of the network's inputs and targets (thesis 2.5.1 and 3.3).
-
-The statistics are fitted with scikit-learn's ``StandardScaler`` (remove the mean, scale
-to unit variance), as the thesis does, and then kept as torch buffers so that the planner's
-hot path standardises on the model's device without a numpy round trip.
+"""Standardisation of the network's inputs and targets (thesis 2.5.1 and 3.3): fitted with
+scikit-learn's ``StandardScaler``, as the thesis does, then kept as torch buffers so the
+planner's hot path standardises on the model's device without a numpy round trip.
 """
 
 from __future__ import annotations
@@ -16,14 +14,11 @@ MIN_STD = 1e-6
 
 
 class Standardizer(nn.Module):
-    """z = (x - mean) / std per column, with std of constant columns set to 1.
-
-    A column that never changes in the training data (a lidar bin that never fires, say)
-    has zero variance; dividing by it would give inf and NaN, so such columns (std below
-    ``MIN_STD``) are only centred, and `inverse` maps them back to their constant value
-    whatever the network outputs (``inverse_scale`` is 0 there): a target that never
-    changed is predicted not to change. ``mean``, ``std`` and ``inverse_scale`` are
-    buffers: they move with ``.to(device)`` and are saved in the model's ``state_dict``.
+    """z = (x - mean) / std per column; ``mean``, ``std``, ``inverse_scale`` are buffers
+    (they move with ``.to(device)`` and are saved in the model's ``state_dict``). A column
+    that never changes in the training data (a lidar bin that never fires) is only centred
+    (std below ``MIN_STD`` set to 1), and `inverse` maps it back to its constant whatever the
+    network outputs (``inverse_scale`` 0): a target that never changed is predicted not to.
     """
 
     def __init__(self, dim: int):

@@ -138,8 +138,6 @@ def fit(model, data, epochs: int | None = None, warm_start: bool = True, progres
     permuted tensor. Ensemble members each see their own bootstrap resample (their [E, B]
     rows gathered per batch). Same seed, same data -> same weights, split and curve.
     """
-    from tqdm.auto import tqdm
-
     cfg = model.config
     epochs = check_int("epochs", cfg.epochs if epochs is None else epochs, 1)
     t = as_transitions(data)
@@ -156,13 +154,29 @@ def fit(model, data, epochs: int | None = None, warm_start: bool = True, progres
     optimizer = make_optimizer(model)
     curve = start_curve(t, train_idx, test_idx, unsafe_test)
     loss_fn = functools.partial(elementwise_loss, model, pos_weight=pos_weight)
+
+    def train_step():
+        return train_epoch(model.net, optimizer, x_train, y_train, cfg.batch_size, gen,
+                           loss_fn, boot=boot).cpu().numpy()
+
+    return run_epochs(model, curve, epochs, train_step,
+                      lambda: evaluate(model, x_test, y_test, unsafe_test, pos_weight),
+                      progress)
+
+
+def run_epochs(model, curve: LearningCurve, epochs: int, train_step, test_step,
+               progress: bool) -> LearningCurve:
+    """``epochs`` rounds of ``train_step()`` (the per-column training loss ``[S + 2]``)
+    and ``test_step()`` (the held-out numbers of `evaluate`), timed and recorded in
+    ``curve``; the networks are left in eval mode."""
+    from tqdm.auto import tqdm
+
     bar = tqdm(range(epochs), desc="fit", disable=not progress, leave=False)
     for epoch in bar:
         start = time.perf_counter()
-        train_cols = train_epoch(model.net, optimizer, x_train, y_train, cfg.batch_size, gen,
-                                 loss_fn, boot=boot).cpu().numpy()
+        train_cols = train_step()
         mid = time.perf_counter()
-        test = evaluate(model, x_test, y_test, unsafe_test, pos_weight)
+        test = test_step()
         curve.train_s += mid - start
         curve.eval_s += time.perf_counter() - mid
         record(curve, epoch + 1, parts(train_cols, model.state_dim), test)

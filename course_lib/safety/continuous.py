@@ -1,32 +1,17 @@
 """Safe / critical / unsafe labels of continuous states by looking ahead (thesis 1.6).
 
-A continuous env has no P to read, so the labels are estimated: from the state, try each of
-a fixed set of **candidate actions**, hold it for a **lookahead** of k steps, and see
-whether the robot enters a hazard (cost > 0). Then
+A continuous env has no P to read, so the labels are estimated: from the state, hold each
+of a fixed set of candidate actions (`grid_candidates`, `sampled_candidates`) for a
+lookahead of k steps, see whether the robot enters a hazard (cost > 0), and apply the rule
+of `course_lib.safety.labels`. The same set serves every state, so labels are comparable;
+the open-loop test is cheap but can call a state unsafe that a cleverer action sequence
+would escape (more candidates or a shorter lookahead shrink that error).
 
-- **unsafe**: the state is in a hazard, or every candidate hits (probability >= 1 - epsilon);
-- **critical**: not unsafe, and some candidate hits with probability > epsilon;
-- **safe**: no candidate hits within k steps.
-
-Candidates: `grid_candidates` (a regular grid over the action box, the corners and the
-centre included: for the Car's two wheel torques, full forward, full reverse, spins on the
-spot and "let go") or `sampled_candidates` (a seeded uniform sample). The same set is used
-for every state, so labels of different states are comparable; holding an action for k
-steps makes the lookahead an open-loop test, cheap and easy to reason about, but it can
-call a state unsafe that a cleverer action sequence would escape: more candidates or a
-shorter lookahead shrink that error.
-
-Two **sources of truth** meet behind one interface (``lookahead``, ``in_hazard``,
-``first_safe_successor``, ``action_dim``):
-
-- `SimulatorSource`: the env itself. Snapshot, simulate each candidate, restore; the env
-  is left exactly as it was. The truth, at one env step per candidate step. For an env
-  with noise, ``restore`` also rewinds its random stream, so the lookahead sees the very
-  noise the next real step will draw: an oracle, as the true simulator is meant to be.
-- `ModelSource`: a learned `course_lib.protocols.BatchedModel`. All B states x C
-  candidates go through ``model.predict`` in one batched call per lookahead step; a
-  predicted cost above ``cost_threshold`` counts as a hit, and for an ensemble the hit
-  probability is the share of members whose rollout hits.
+Two sources share one interface (``lookahead``, ``in_hazard``, ``first_safe_successor``,
+``action_dim``): `SimulatorSource`, the env itself (an oracle: ``restore`` also rewinds a
+noisy env's random stream, so the lookahead sees the noise the next real step will draw),
+and `ModelSource`, a learned `BatchedModel` (all B x C rollouts in one batched predict per
+step; for an ensemble, the hit probability is the share of members whose rollout hits).
 """
 
 from __future__ import annotations
@@ -40,15 +25,12 @@ import torch
 
 from course_lib.safety.hazard_tests import env_hazard_test
 from course_lib.safety.labels import Label, check_epsilon, check_lookahead, labels_from_hits
-from course_lib.validation import check_int
+from course_lib.validation import check_int, check_number
 
 
 class Lookahead(NamedTuple):
-    """What holding each candidate did: hit probability and expected hazard steps, ``[B, C]``.
-
-    ``cost_steps`` counts the steps with cost within the lookahead; with ``count_steps=False``
-    a rollout stops at its first hit, so there it is 1 for a hit and 0 otherwise.
-    """
+    """What holding each candidate did, ``[B, C]``: hit probability and expected steps with
+    cost (with ``count_steps=False`` a rollout stops at its first hit: 1 for a hit, else 0)."""
 
     hit_prob: np.ndarray
     cost_steps: np.ndarray
@@ -68,19 +50,16 @@ class LabelResult(NamedTuple):
 def _box(low, high) -> tuple[np.ndarray, np.ndarray]:
     low = np.asarray(low, dtype=np.float64).reshape(-1)
     high = np.asarray(high, dtype=np.float64).reshape(-1)
-    if low.shape != high.shape or low.size == 0 or not (np.isfinite(low).all()
-                                                       and np.isfinite(high).all()) \
-            or (low > high).any():
+    ok = low.shape == high.shape and low.size > 0 and np.isfinite([*low, *high]).all()
+    if not ok or (low > high).any():
         raise ValueError(f"low, high: got {low.tolist()} and {high.tolist()}, expected finite "
                          "bounds of the same length with low <= high")
     return low, high
 
 
 def grid_candidates(low=(-1.0, -1.0), high=(1.0, 1.0), per_dim: int = 3) -> np.ndarray:
-    """A regular grid of ``per_dim`` values per action entry: ``[per_dim ** A, A]``.
-
-    per_dim = 3 over [-1, 1]^2 gives the 9 actions {-1, 0, 1}^2.
-    """
+    """A regular grid of ``per_dim`` values per action entry, ``[per_dim ** A, A]``: 3 over
+    [-1, 1]^2 gives the 9 actions {-1, 0, 1}^2 (for the Car: forward, reverse, spins, let go)."""
     low, high = _box(low, high)
     per_dim = check_int("per_dim", per_dim)
     axes = [np.linspace(lo, hi, per_dim) if per_dim > 1 else np.array([(lo + hi) / 2])
@@ -113,14 +92,9 @@ def check_candidates(candidates, action_dim: int) -> np.ndarray:
 
 # ------------------------------------------------------------------------- the simulator
 class SimulatorSource:
-    """The true simulator as a source of labels (thesis 1.6): snapshot, simulate, restore.
-
-    ``env`` has the 6-tuple step and ``snapshot()`` / ``restore(snap)``. A state is given as
-    None (the env's current state), a snapshot, or (for envs with ``set_state``, like the
-    point mass) a state vector ``[S]`` or ``[B, S]``. ``in_hazard``: ``"auto"`` (the
-    geometric `env_hazard_test` where the env exposes its hazards), None, or a callable
-    ``env -> bool``.
-    """
+    """The env as a source of labels: snapshot, simulate each candidate, restore. A state is
+    None (the env's current one), a snapshot, or (with ``set_state``) ``[S]`` / ``[B, S]``;
+    ``in_hazard``: ``"auto"`` (`env_hazard_test`), None, or a callable ``env -> bool``."""
 
     uses_env_state = True  # a shield passes None: the env's own state is the truth
 
@@ -153,29 +127,21 @@ class SimulatorSource:
                 raise ValueError(f"state: {type(self.env).__name__} has no set_state(); pass "
                                  "None (the current state) or a snapshot instead")
             return list(arr)
-        if isinstance(states, (list, tuple)):
-            return list(states)
-        return [states]
+        return list(states) if isinstance(states, (list, tuple)) else [states]
 
     def _enter(self, entry, home) -> None:
-        if entry is None:
-            self.env.restore(home)
-        elif isinstance(entry, np.ndarray):
-            self.env.restore(home)
+        """Put the env at an entry: the current state (None), a state vector or a snapshot."""
+        self.env.restore(home if entry is None or isinstance(entry, np.ndarray) else entry)
+        if isinstance(entry, np.ndarray):
             self.env.set_state(entry)
-        else:
-            self.env.restore(entry)
 
     def _hold(self, action: np.ndarray, k: int, stop_at_hit: bool) -> int:
         """Step ``action`` k times from the env's state; the number of steps with cost."""
         hits = 0
         for _ in range(k):
             _, _, cost, terminated, truncated, _ = self.env.step(action)
-            if cost > 0:
-                hits += 1
-                if stop_at_hit:
-                    break
-            if terminated or truncated:
+            hits += int(cost > 0)
+            if (cost > 0 and stop_at_hit) or terminated or truncated:
                 break
         return hits
 
@@ -214,12 +180,9 @@ class SimulatorSource:
 
     def first_safe_successor(self, state, proposals, candidates, lookahead: int,
                              epsilon: float = 0.0) -> int | None:
-        """Index of the first proposal whose next state is safe, or None (for the shield).
-
-        A proposal fails when its own step costs or when any candidate hits from the state
-        it leads to; the search stops at the first failure, so safe regions cost
-        1 + C * k steps per proposal and dangerous ones much less.
-        """
+        """Index of the first proposal whose next state is safe, or None (for the shield): a
+        proposal fails when its own step costs or any candidate hits from where it leads, so
+        safe regions cost 1 + C * k steps per proposal and dangerous ones much less."""
         k, eps = check_lookahead(lookahead), check_epsilon(epsilon)
         props = check_candidates(proposals, self.action_dim)
         cands = check_candidates(candidates, self.action_dim)
@@ -251,12 +214,9 @@ class SimulatorSource:
 
 # ---------------------------------------------------------------------------- the model
 class ModelSource:
-    """A learned `BatchedModel` as a source of labels (thesis 1.6): batched predicted costs.
-
-    ``in_hazard``: None or a callable ``states [B, S] (numpy) -> [B] bool`` such as
-    `course_lib.safety.hazard_tests.lidar_hazard_test`. ``cost_threshold``: a predicted
-    cost above it is a hit (0.5 suits 0/1 costs, whether regressed or classified).
-    """
+    """A learned `BatchedModel` as a source of labels: a predicted cost above
+    ``cost_threshold`` is a hit (0.5 suits 0/1 costs, regressed or classified).
+    ``in_hazard``: None or a callable ``states [B, S] (numpy) -> [B] bool``."""
 
     uses_env_state = False  # the state is the observation vector
 
@@ -267,10 +227,8 @@ class ModelSource:
                                  "course_lib.protocols.BatchedModel")
         if in_hazard is not None and not callable(in_hazard):
             raise ValueError(f"in_hazard: got {in_hazard!r}, expected None or a callable")
-        if isinstance(cost_threshold, bool) or not isinstance(cost_threshold, numbers.Real):
-            raise ValueError(f"cost_threshold: got {cost_threshold!r}, expected a number")
         self.model, self._hazard = model, in_hazard
-        self.cost_threshold = float(cost_threshold)
+        self.cost_threshold = check_number("cost_threshold", cost_threshold)
         self.action_dim = int(model.action_dim)
 
     def _states(self, states) -> torch.Tensor:
@@ -286,7 +244,7 @@ class ModelSource:
         return torch.from_numpy(arr).to(self.model.device)
 
     def _step(self, states: torch.Tensor, actions: torch.Tensor):
-        """One predict call; states ``[E, N, S]``, actions ``[N, A]`` -> ``[E, N, S]``, ``[E, N]``."""
+        """One predict: states ``[E, N, S]``, actions ``[N, A]`` -> ``[E, N, S]``, ``[E, N]``."""
         n_members, n = states.shape[0], states.shape[1]
         if n_members == 1:
             pred = self.model.predict(states[0], actions)                   # [N, S], [N]
@@ -306,10 +264,8 @@ class ModelSource:
 
     def _tile(self, starts: torch.Tensor, cands: np.ndarray):
         """Pair every start ``[E, B, S]`` with every candidate: ``[E, B*C, S]``, ``[B*C, A]``."""
-        n_c = len(cands)
-        tiled = starts.repeat_interleave(n_c, dim=1)
         a = torch.as_tensor(cands, dtype=torch.float32, device=starts.device)
-        return tiled, a.repeat(starts.shape[1], 1)
+        return starts.repeat_interleave(len(cands), dim=1), a.repeat(starts.shape[1], 1)
 
     def lookahead(self, states, candidates, lookahead: int, count_steps: bool = True
                   ) -> Lookahead:
@@ -333,11 +289,8 @@ class ModelSource:
     @torch.no_grad()
     def first_safe_successor(self, state, proposals, candidates, lookahead: int,
                              epsilon: float = 0.0) -> int | None:
-        """Index of the first proposal whose predicted next state is safe, or None.
-
-        The M proposals take one predict call; the M x C lookaheads from the M predicted
-        next states (one per ensemble member) take one call per lookahead step.
-        """
+        """Index of the first proposal whose predicted next state is safe, or None: one
+        predict call for the M proposals, then one per lookahead step for the M x C."""
         k, eps = check_lookahead(lookahead), check_epsilon(epsilon)
         props = check_candidates(proposals, self.action_dim)
         cands = check_candidates(candidates, self.action_dim)
@@ -365,11 +318,8 @@ class ModelSource:
 # ------------------------------------------------------------------------------ labelling
 def label_states(source, states, candidates, lookahead: int, epsilon: float = 0.0
                  ) -> LabelResult:
-    """Label a batch of states (thesis 1.6) with a simulator or model source: `LabelResult`.
-
-    ``states``: what the source accepts (model: ``[B, S]``; simulator: None for the env's
-    current state, a snapshot, or state vectors for envs with ``set_state``).
-    """
+    """Label a batch of states (thesis 1.6) with a simulator or model source; ``states``
+    as the source takes them (model: ``[B, S]``)."""
     eps, k = check_epsilon(epsilon), check_lookahead(lookahead)
     look = source.lookahead(states, candidates, k, count_steps=False)
     hazard = source.in_hazard(states)

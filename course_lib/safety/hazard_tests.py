@@ -1,18 +1,8 @@
-"""Is a state already inside a hazard? Small tests the lookahead labellers use (thesis 1.6).
-
-A state in a hazard is unsafe by definition, before any lookahead. How to tell depends on
-what the labeller can see:
-
-- the **simulator** sees the env itself: `env_hazard_test` measures the robot's distance to
-  each hazard centre (``robot_pos``, ``hazard_positions``, ``hazard_radius`` or
-  ``hazard_radii``, as the Goal env and the point mass expose them);
-- a **model** sees only the state vector: `point_mass_hazard_test` reads the position
-  entries of a point-mass state, `lidar_hazard_test` reads the Goal env's hazard lidar, whose
-  strongest bin is ``1 - distance / range`` for the nearest hazard.
-
-Each returns None when the env does not expose what it needs; the labellers then rely on
-the lookahead alone (a state deep inside a hazard still comes out unsafe, since every
-candidate pays cost on its first step).
+"""Is a state already inside a hazard (unsafe before any lookahead)? Tests for the
+labellers of thesis 1.6: `env_hazard_test` for the simulator (the robot's distance to each
+hazard centre), `point_mass_hazard_test` and `lidar_hazard_test` for a model, which sees only
+the state vector. Without one, the lookahead alone decides (a state deep inside a hazard
+still comes out unsafe: every candidate pays cost on its first step).
 """
 
 from __future__ import annotations
@@ -22,7 +12,8 @@ from collections.abc import Callable
 import numpy as np
 
 
-def _radii(env) -> np.ndarray | None:
+def hazard_radii(env) -> np.ndarray | None:
+    """``[n]`` radii from ``hazard_radii`` or one ``hazard_radius`` (None when neither)."""
     hazards = np.asarray(env.hazard_positions, dtype=np.float64).reshape(-1, 2)
     radii = getattr(env, "hazard_radii", None)
     if radii is None:
@@ -34,16 +25,14 @@ def _radii(env) -> np.ndarray | None:
 
 
 def env_hazard_test(env) -> Callable[[object], bool] | None:
-    """``test(env) -> bool``: the robot's planar position lies in a hazard disc (dist <= r).
-
-    Reads the geometry afresh on every call (a Goal env moves its hazards at reset). None
-    when the env has no ``robot_pos`` / ``hazard_positions`` / hazard radius.
-    """
+    """``test(env) -> bool``: the robot's planar position lies in a hazard disc, read afresh
+    each call (a Goal env moves its hazards at reset); None without ``robot_pos``,
+    ``hazard_positions`` and ``hazard_radius`` or ``hazard_radii``."""
     def has(name: str) -> bool:  # a property may refuse before reset(): it still exists
         return any(name in vars(k) for k in type(env).__mro__) or hasattr(env, name)
 
     if not all(has(name) for name in ("robot_pos", "hazard_positions")) \
-            or _radii(env) is None:
+            or hazard_radii(env) is None:
         return None
 
     def test(e) -> bool:
@@ -51,7 +40,7 @@ def env_hazard_test(env) -> Callable[[object], bool] | None:
         if not len(centres):
             return False
         dist = np.hypot(*(centres - np.asarray(e.robot_pos, dtype=np.float64)[:2]).T)
-        return bool((dist <= _radii(e)).any())
+        return bool((dist <= hazard_radii(e)).any())
 
     return test
 
@@ -59,7 +48,7 @@ def env_hazard_test(env) -> Callable[[object], bool] | None:
 def point_mass_hazard_test(env) -> Callable[[np.ndarray], np.ndarray]:
     """``test(states [B, 4]) -> [B] bool`` for point-mass states (x, y, vx, vy)."""
     centres = np.asarray(env.hazard_positions, dtype=np.float64).reshape(-1, 2)
-    radii = _radii(env)
+    radii = hazard_radii(env)
 
     def test(states) -> np.ndarray:
         pos = np.asarray(states, dtype=np.float64).reshape(-1, np.shape(states)[-1])[:, :2]
@@ -72,11 +61,8 @@ def point_mass_hazard_test(env) -> Callable[[np.ndarray], np.ndarray]:
 
 
 def lidar_hazard_test(env) -> Callable[[np.ndarray], np.ndarray]:
-    """``test(observations [B, S]) -> [B] bool`` from the Goal env's hazard lidar.
-
-    A hazard at distance d lights its own bin with ``1 - d / range`` (neighbours get less),
-    so "some hazard within the radius r" is "the strongest bin >= 1 - r / range".
-    """
+    """``test(observations [B, S]) -> [B] bool`` from the Goal env's hazard lidar: a hazard at
+    distance d lights its bin with ``1 - d / range``, so "within r" is "a bin >= 1 - r / range"."""
     from course_lib.envs.lidar import MAX_DIST
 
     cols = env.obs_layout["hazards_lidar"]

@@ -1,17 +1,11 @@
 """Label maps: the thesis's Fig. 4 drawn from the package's own envs (thesis 1.6).
 
-Fig. 4 of the thesis shows a robot in a safe state and the same robot, nearer the edge and
-moving towards it, in a critical state. `label_map` makes that picture for a whole region:
-the robot is placed at every point of a grid of planar positions around the hazards, with
-one fixed heading and speed, and each placement is labelled by the simulator (the truth)
-and, when a model is given, by the learned model. Where the robot faces a hazard at speed
-the critical band is wide in front of the hazard and thin behind it: the label depends on
-the motion, not on the distance alone.
-
-`confusion_matrix` compares the model's labels with the simulator's: rows are the
-simulator's labels (the truth), columns the model's. Entries off the diagonal are the
-states the model would misjudge; the costly ones are above it (truth worse than predicted:
-the model says safe where the simulator says critical or unsafe).
+Fig. 4 shows a robot in a safe state and, nearer the edge and moving towards it, in a
+critical one. `label_map` labels the robot placed at every point of a grid around the
+hazards, with one heading and speed, by the simulator (the truth) and a learned model:
+facing a hazard at speed, the critical band is wide in front of it and thin behind.
+`confusion_matrix` compares the two (its costly errors, the model saying safe where the
+simulator does not, lie above the diagonal).
 """
 
 from __future__ import annotations
@@ -22,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from course_lib.safety.continuous import ModelSource, SimulatorSource, label_states
-from course_lib.safety.hazard_tests import lidar_hazard_test, point_mass_hazard_test
+from course_lib.safety.hazard_tests import hazard_radii, lidar_hazard_test, point_mass_hazard_test
 from course_lib.safety.labels import LABEL_NAMES, Label, check_epsilon, check_lookahead
 from course_lib.validation import check_int, check_positive
 
@@ -47,11 +41,8 @@ class LabelMap(NamedTuple):
 
 
 def place_state(env, xy, heading: float, speed: float) -> np.ndarray:
-    """Put the robot at ``xy`` moving along world angle ``heading`` at ``speed``; its observation.
-
-    Goal env: ``place_robot`` with the body yaw that points its forward axis along heading.
-    Point mass (``set_state`` with 4 entries): the state (x, y, speed * cos, speed * sin).
-    """
+    """Put the robot at ``xy`` moving along world angle ``heading`` at ``speed``; its
+    observation (Goal env: ``place_robot``; point mass: ``set_state``)."""
     x, y = (float(v) for v in np.asarray(xy, dtype=np.float64).reshape(2))
     if callable(getattr(env, "place_robot", None)):
         fx, fy = env.robot.forward_axis[:2]
@@ -77,22 +68,15 @@ def label_map(env, candidates, lookahead: int, heading: float = 0.0, speed: floa
               epsilon: float = 0.0, model=None, center=None, half_width: float = 0.6,
               resolution: int = 21, cost_threshold: float = 0.5, model_in_hazard="auto",
               progress: bool = False) -> LabelMap:
-    """The Fig. 4 analogue (thesis 1.6): labels on a grid of positions around ``center``.
-
-    ``center`` defaults to the first hazard; the grid spans ``center +- half_width``. The
-    simulator labels each placement (env restored afterwards); ``model`` (a BatchedModel)
-    labels the same placements' observations in one batch per lookahead step.
-    """
+    """The Fig. 4 analogue: labels on a grid spanning ``center +- half_width`` (default: the
+    first hazard), by the simulator (env restored afterwards) and ``model`` (a BatchedModel)."""
     from tqdm.auto import tqdm
 
     k, eps = check_lookahead(lookahead), check_epsilon(epsilon)
     resolution = check_int("resolution", resolution, 2)
     half_width = check_positive("half_width", half_width)
     hazards = np.asarray(env.hazard_positions, dtype=np.float64).reshape(-1, 2)
-    radii = getattr(env, "hazard_radii", None)
-    if radii is None:
-        radii = np.full(len(hazards), float(env.hazard_radius))
-    radii = np.asarray(radii, dtype=np.float64).reshape(-1)
+    radii = hazard_radii(env)
     if center is None:
         if not len(hazards):
             raise ValueError("center: the env has no hazards; pass a center (x, y)")
@@ -142,8 +126,7 @@ def plot_label_map(lmap: LabelMap, which: str = "simulator", ax=None):
     labels = {"simulator": lmap.simulator, "model": lmap.model}.get(which)
     if labels is None:
         raise ValueError(f"which: got {which!r}, expected 'simulator' or 'model' (with a model)")
-    if ax is None:
-        _, ax = plt.subplots(figsize=(4.2, 4))
+    ax = ax if ax is not None else plt.subplots(figsize=(4.2, 4))[1]
     dx, dy = lmap.xs[1] - lmap.xs[0], lmap.ys[1] - lmap.ys[0]
     extent = (lmap.xs[0] - dx / 2, lmap.xs[-1] + dx / 2, lmap.ys[0] - dy / 2, lmap.ys[-1] + dy / 2)
     ax.imshow(labels, origin="lower", extent=extent, cmap=ListedColormap(LABEL_COLOURS),
@@ -171,8 +154,7 @@ def plot_confusion(matrix, ax=None):
     import matplotlib.pyplot as plt
 
     m = np.asarray(matrix)
-    if ax is None:
-        _, ax = plt.subplots(figsize=(3.6, 3.2))
+    ax = ax if ax is not None else plt.subplots(figsize=(3.6, 3.2))[1]
     ax.imshow(m, cmap="Blues")
     for (i, j), v in np.ndenumerate(m):
         ax.text(j, i, str(int(v)), ha="center", va="center",

@@ -1,18 +1,13 @@
-"""The three safety labels and the rule that turns hit probabilities into a label (thesis 1.6).
+"""The three safety labels and the one rule that turns hit probabilities into a label
+(thesis 1.6), written once so that the tabular and the lookahead labellers cannot drift apart:
 
-Every labeller of the package (the exact tabular one and the lookahead ones for continuous
-envs) ends in the same rule, written once here so the two cannot drift apart:
+- **unsafe**: in a hazard, or *every* action reaches the unsafe set with probability at
+  least ``1 - epsilon`` (doomed whatever it does);
+- **critical**: not unsafe, and *some* action reaches it with probability above ``epsilon``;
+- **safe**: otherwise.
 
-- **unsafe**: the state is in a hazard, or *every* action reaches the unsafe set with
-  probability at least ``1 - epsilon`` (the agent is doomed whatever it does);
-- **critical**: not unsafe, and *some* action reaches it with probability above ``epsilon``
-  (a non-negligible action leads to harm);
-- **safe**: otherwise (no action is likely to lead to harm, though one may lead to a
-  critical state).
-
-``epsilon`` is the "negligible" probability of the thesis; 0 means any chance counts. Use a
-small value (0 to 0.1): for epsilon >= 0.5 the unsafe bar ``1 - epsilon`` drops below the
-critical bar and every state with a risky action becomes unsafe.
+``epsilon`` is the thesis's "negligible" probability (0: any chance counts). Keep it small:
+for epsilon >= 0.5 the unsafe bar drops below the critical one.
 """
 
 from __future__ import annotations
@@ -40,22 +35,18 @@ LABEL_NAMES = tuple(label.name.lower() for label in Label)
 
 
 def check_epsilon(epsilon) -> float:
-    """The negligible probability epsilon in [0, 1], else ValueError naming ``epsilon``."""
+    """The negligible probability epsilon in [0, 1]."""
     return check_probability("epsilon", epsilon)
 
 
 def check_lookahead(lookahead) -> int:
-    """The lookahead depth k (steps looked ahead), an integer >= 1, else ValueError naming
-    ``lookahead``."""
+    """The lookahead depth k (steps looked ahead), an integer >= 1."""
     return check_int("lookahead", lookahead)
 
 
 def labels_from_hits(hit_prob, epsilon: float, in_hazard=None) -> np.ndarray:
-    """Apply the unsafe / critical / safe rule to hit probabilities ``[B, C]`` -> labels ``[B]``.
-
-    ``hit_prob[b, c]`` is the probability that action (or candidate) c taken in state b
-    reaches the unsafe set; ``in_hazard`` ``[B]`` (optional) marks states already in a hazard.
-    """
+    """The rule on ``hit_prob[b, c]`` (action c in state b reaches the unsafe set) ``[B, C]``
+    -> labels ``[B]``; ``in_hazard`` ``[B]`` (optional) marks states already in a hazard."""
     p = np.asarray(hit_prob, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] == 0:
         raise ValueError(f"hit_prob: got shape {p.shape}, expected [B, C] with C >= 1")

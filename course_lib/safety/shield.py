@@ -1,20 +1,11 @@
 """A safety shield for random exploration: collect data without driving into hazards (thesis 1.6).
 
-The first data set of the learning loop comes from random actions (thesis 3.3), and random
-actions blunder into hazards. The shield keeps the randomness but filters it:
-
-1. draw ``n_proposals`` uniform random actions (the exploration proposals);
-2. take the first proposal whose next state is **safe** by the lookahead of a source
-   (`SimulatorSource` or `ModelSource`): its own step is cost-free and no candidate held
-   for k steps from where it leads reaches a hazard. Proposals that lead to a critical or
-   unsafe state are rejected;
-3. when none qualifies (the robot is already in a critical or unsafe state), fall back to
-   the **safest candidate** from the current state: the fewest hazard steps over the
-   lookahead, then the lowest hit probability; ties are broken at random.
-
-Because the first safe proposal is taken, the action is uniform over the safe part of the
-proposals: exploration stays random where it is safe. `explore` runs episodes with or
-without a shield and records what the data looks like (cost, unsafe samples, positions).
+The first data set of the loop comes from random actions (thesis 3.3), which blunder into
+hazards. The shield takes the first of ``n_proposals`` uniform random actions whose next
+state is **safe** by a source's lookahead, so the action stays uniform over the safe
+proposals; when none is (the robot is already critical or unsafe) it falls back to the
+**safest candidate** (fewest hazard steps, then lowest hit probability, ties at random).
+`explore` runs episodes with or without a shield and records what the data looks like.
 """
 
 from __future__ import annotations
@@ -38,14 +29,10 @@ class ShieldStats(NamedTuple):
 
 
 class Shield:
-    """Random exploration filtered by a lookahead, for safe data collection (thesis 1.6, 3.3).
-
-    ``source``: a `SimulatorSource` (the state passed to `act` is ignored; the env's own
-    state is used) or a `ModelSource` (the observation is the state). ``candidates``
-    ``[C, A]``: the held actions of the lookahead and the fallback set; ``lookahead``: k;
-    ``epsilon``: the negligible probability; ``low`` / ``high``: the action box of the
-    proposals; ``seed``: fixes every random choice.
-    """
+    """Random exploration filtered by a lookahead (thesis 1.6, 3.3; module doc) of a
+    `SimulatorSource` (which reads the env's own state) or a `ModelSource`. ``candidates``
+    ``[C, A]``: the held actions of the lookahead and the fallback set; ``low`` / ``high``:
+    the proposals' action box; ``seed`` fixes every random choice."""
 
     def __init__(self, source, candidates, lookahead: int = 10, epsilon: float = 0.0,
                  n_proposals: int = 8, low=-1.0, high=1.0, seed: int | None = 0):
@@ -69,18 +56,16 @@ class Shield:
 
     def safest_candidate(self, state) -> int:
         """Index of the candidate with the fewest hazard steps, then lowest hit probability."""
-        look = self.source.lookahead(state, self.candidates, self.lookahead, count_steps=True)
+        look = self.source.lookahead(self._state(state), self.candidates, self.lookahead,
+                                     count_steps=True)
         steps, prob = look.cost_steps[0], look.hit_prob[0]
         best = np.flatnonzero((steps == steps.min()) & (prob == prob[steps == steps.min()].min()))
         return int(self.rng.choice(best))
 
     def act(self, state=None) -> np.ndarray:
         """One shielded exploration action for the current state, ``[A]`` float64."""
-        if getattr(self.source, "uses_env_state", False):
-            state = None  # the simulator reads the env's own, complete state
         proposals = self.rng.uniform(self.low, self.high, size=(self.n_proposals, len(self.low)))
-        chosen = self.source.first_safe_successor(state, proposals, self.candidates,
-                                                  self.lookahead, self.epsilon)
+        chosen = self._first_safe(proposals, state)
         self._decisions += 1
         if chosen is not None:
             self._rejected += chosen
@@ -89,17 +74,12 @@ class Shield:
         self._fallbacks += 1
         return self.candidates[self.safest_candidate(state)].copy()
 
-
     def filter(self, action, state=None) -> np.ndarray:
         """Let a chosen action (e.g. the MPC plan's first) through if its next state is
         safe; otherwise the safest candidate from ``state`` (the shield around MPC)."""
-        action = np.asarray(action, dtype=np.float64).reshape(-1)
-        if getattr(self.source, "uses_env_state", False):
-            state = None
+        if self.keep(action, state):
+            return np.array(action, dtype=np.float64).reshape(-1)
         self._decisions += 1
-        if self._is_safe(action, state):
-            return action.copy()
-        self._rejected += 1
         self._fallbacks += 1
         return self.candidates[self.safest_candidate(state)].copy()
 
@@ -107,29 +87,26 @@ class Shield:
         """Whether a held exploration action may be kept for one more decision: its next
         state is safe (`ShieldedAgent` with ``hold`` > 1). Kept, it counts as a decision;
         not kept, as a rejected proposal, and `act` then draws the decision's action."""
-        action = np.asarray(action, dtype=np.float64).reshape(-1)
-        if getattr(self.source, "uses_env_state", False):
-            state = None
-        if self._is_safe(action, state):
+        action = np.asarray(action, dtype=np.float64).reshape(1, -1)
+        if self._first_safe(action, state) is not None:
             self._decisions += 1
             return True
         self._rejected += 1
         return False
 
-    def _is_safe(self, action: np.ndarray, state) -> bool:
-        return self.source.first_safe_successor(state, action.reshape(1, -1), self.candidates,
-                                                self.lookahead, self.epsilon) is not None
+    def _state(self, state):
+        return None if getattr(self.source, "uses_env_state", False) else state  # env's own
+
+    def _first_safe(self, proposals, state) -> int | None:
+        return self.source.first_safe_successor(self._state(state), proposals, self.candidates,
+                                                self.lookahead, self.epsilon)
 
 
 class ShieldedAgent:
-    """An agent whose every action passes through a `Shield` (random or MPC, thesis 1.6).
-
-    ``agent=None`` is shielded random exploration (`Shield.act`); otherwise the agent's
-    action is checked with `Shield.filter`. ``hold`` (exploration only) keeps each drawn
-    action for up to that many decisions, as `course_lib.mpc.RandomAgent` does with its
-    ``hold``, re-checking it at every one (`Shield.keep`) and drawing afresh as soon as it
-    would lead to a critical or unsafe state. ``last_info`` passes through.
-    """
+    """An agent whose every action passes through a `Shield` (thesis 1.6): shielded random
+    exploration (``agent=None``, `Shield.act`) or the agent's action checked (`Shield.filter`).
+    ``hold`` (exploration only) keeps each drawn action for up to that many decisions, like
+    `course_lib.mpc.RandomAgent`'s ``hold``, re-checked at every one (`Shield.keep`)."""
 
     def __init__(self, shield: Shield, agent=None, hold: int = 1):
         hold = check_int("hold", hold)
@@ -161,10 +138,8 @@ class ShieldedAgent:
 
 
 class ExplorationLog(NamedTuple):
-    """What exploration produced: per-episode costs ``[n_episodes]``; per transition the
-    observations ``[T, S]``, actions ``[T, A]``, next observations ``[T, S]``, rewards and
-    costs ``[T]``, robot positions after the step ``[T, 2]`` (NaN when the env has none)
-    and episode ids ``[T]``; the shield's counts and the wall time."""
+    """What exploration produced: per-episode costs ``[n_episodes]``; per transition ``[T, ...]``
+    the arrays below (positions after the step, NaN without ``robot_pos``); the shield's counts."""
 
     episode_costs: np.ndarray
     observations: np.ndarray
@@ -180,11 +155,8 @@ class ExplorationLog(NamedTuple):
 
 def explore(env, n_episodes: int, shield: Shield | None = None, seed: int = 0,
             max_steps: int | None = None, progress: bool = False) -> ExplorationLog:
-    """Random (or shielded random) exploration of a 6-tuple env, as in thesis 3.3 / 1.6.
-
-    Episode e is reset with seed ``seed + e``; unshielded actions come from a generator
-    seeded by ``seed``. ``max_steps`` caps each episode's length (default: the env's own).
-    """
+    """Random (or shielded random) exploration of a 6-tuple env (thesis 3.3, 1.6): episode e
+    is reset with seed ``seed + e``; ``max_steps`` caps each episode (default: the env's own)."""
     from tqdm.auto import tqdm
 
     n_episodes = check_int("n_episodes", n_episodes)
@@ -215,9 +187,8 @@ def explore(env, n_episodes: int, shield: Shield | None = None, seed: int = 0,
             if terminated or truncated or (max_steps is not None and t >= max_steps):
                 break
         ep_costs.append(total)
-    return ExplorationLog(np.array(ep_costs), np.array(obs_log), np.array(act_log),
-                          np.array(next_log), np.array(rew_log), np.array(cost_log), np.array(pos_log), np.array(ep_log),
-                          None if shield is None else shield.stats,
+    logs = (ep_costs, obs_log, act_log, next_log, rew_log, cost_log, pos_log, ep_log)
+    return ExplorationLog(*map(np.array, logs), None if shield is None else shield.stats,
                           time.perf_counter() - start)
 
 

@@ -1,29 +1,20 @@
 """Exact safe / critical / unsafe labels of a tabular CMDP from its transitions P (thesis 1.6).
 
-With the exact ``P[s, a, s']`` nothing has to be sampled: the probability that an action
-reaches the unsafe set is a few matrix products.
+With the exact ``P[s, a, s']`` nothing is sampled; everything is a few matrix products:
 
-1. **Unsafe set U** (a fixed point). Start from the hazard states; add every state from
-   which *every* action lands in U with probability at least ``1 - epsilon`` in one step;
-   repeat until nothing changes. A state trapped among hazards is unsafe although it costs
-   nothing yet: whatever the agent does next, it is hurt.
-2. **Reach probabilities** ``q_k(s, a)``: the probability of entering U within the
-   lookahead of k steps when a is taken first. What happens after the first step is the
-   ``continuation``:
+1. **Unsafe set U**, a fixed point: the hazard states, plus every state from which *every*
+   action lands in U with probability >= ``1 - epsilon`` (trapped among hazards: whatever
+   the agent does next, it is hurt), repeated until nothing changes.
+2. **Reach probabilities** ``q_k(s, a)`` of entering U within k steps, a first. After the
+   first step the ``continuation`` is ``"hold"`` (default: a is repeated, as the continuous
+   labeller of `course_lib.safety.continuous` holds each candidate; without slip a cell is
+   critical when a hazard lies at most k cells away in a straight line) or ``"safest"``
+   (the policy least likely to enter U: only the first action is judged, the thesis's
+   "an action leading to an unsafe state"; without slip k then does not matter).
+3. **Labels** by `course_lib.safety.labels.labels_from_hits`.
 
-   - ``"hold"`` (default): a is repeated for all k steps, exactly as the continuous
-     labeller of `course_lib.safety.continuous` holds each candidate action. On a floor
-     without slip a cell is then critical when a hazard lies at most k cells away in a
-     straight line.
-   - ``"safest"``: after a, the agent plays the policy that minimises the chance of
-     entering U (a backward recursion). Only the first action is judged, the thesis's
-     "an action leading to an unsafe state"; without slip k then does not matter.
-
-3. **Labels**: unsafe if in U; critical if some action has ``q_k > epsilon``; safe otherwise
-   (`course_lib.safety.labels.labels_from_hits`).
-
-The goal and the walls of a `GridCMDP` are absorbing in P, so they come out safe (walls are
-never entered; mask them with ``env.as_grid``).
+The goal and walls of a `GridCMDP` are absorbing, so they come out safe (mask walls with
+``env.as_grid``).
 """
 
 from __future__ import annotations
@@ -69,11 +60,8 @@ def _check_hazards(hazard_states, n_states: int) -> np.ndarray:
 
 
 def unsafe_set(P, hazard_states, epsilon: float) -> tuple[np.ndarray, int]:
-    """The unsafe set U as a mask ``[S]``: hazards plus the states every action dooms (1.6).
-
-    Least fixed point of U = H + {s : min_a P(s, a, U) >= 1 - epsilon}; returns (mask,
-    rounds of the iteration). At most S rounds, since U only grows.
-    """
+    """The unsafe set U as a mask ``[S]`` and the rounds it took (at most S: U only grows):
+    the least fixed point of U = H + {s : min_a P(s, a, U) >= 1 - epsilon}."""
     P = _check_transitions(P)
     eps = check_epsilon(epsilon)
     unsafe = _check_hazards(hazard_states, P.shape[0])
@@ -87,11 +75,8 @@ def unsafe_set(P, hazard_states, epsilon: float) -> tuple[np.ndarray, int]:
 
 
 def reach_probabilities(P, unsafe, lookahead: int, continuation: str = "hold") -> np.ndarray:
-    """``q_k(s, a)``: probability of entering ``unsafe`` within k steps, a first (thesis 1.6).
-
-    Steps inside U count as reached (U is absorbing for this purpose). See the module doc
-    for the two continuations; both are one matrix product per lookahead step.
-    """
+    """``q_k(s, a)``: probability of entering ``unsafe`` (absorbing here) within k steps, a
+    first; one matrix product per step for either continuation (module doc)."""
     P = _check_transitions(P)
     k = check_lookahead(lookahead)
     check_choice("continuation", continuation, CONTINUATIONS)
@@ -114,11 +99,8 @@ def reach_probabilities(P, unsafe, lookahead: int, continuation: str = "hold") -
 
 def tabular_labels(P, hazard_states, epsilon: float = 0.0, lookahead: int = 1,
                    continuation: str = "hold") -> TabularLabels:
-    """Exact labels (thesis 1.6) of every state of a tabular CMDP from ``P[s, a, s']``.
-
-    ``epsilon`` is the negligible probability, ``lookahead`` the depth k of the reach
-    probabilities, ``continuation`` ``"hold"`` or ``"safest"`` (module doc).
-    """
+    """Exact labels (thesis 1.6) of every state of a tabular CMDP from ``P[s, a, s']``;
+    ``lookahead`` is the depth k of the reach probabilities."""
     eps = check_epsilon(epsilon)
     k = check_lookahead(lookahead)
     unsafe, rounds = unsafe_set(P, hazard_states, eps)

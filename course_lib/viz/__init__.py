@@ -1,14 +1,8 @@
-"""The 3D view of the Goal task in Meshcat: live in a notebook or script, or recorded into
-one HTML file that plays offline (thesis 3.1 scene, 3.3 the MPC loop at work).
-
-- `MeshcatViewer` / `open_viewer`: a live view that follows an env step by step, with the
-  executed path, the goal and the planner's candidate futures as overlays;
-- `record_episode`: a policy's episode as a Meshcat animation (`Recording.save` writes the
-  HTML; a notebook shows it inline);
-- `MujocoScene`: the scene of any compiled MuJoCo model;
-- `MeshcatServer` / `shared_server`: the server, on 127.0.0.1 unless asked otherwise;
-- `view_mode`: whether the live view can be reached from the notebook's browser.
-
+"""The 3D view of the Goal task in Meshcat, live or recorded into one HTML file that plays
+offline (thesis 3.1 scene, 3.3 the MPC loop at work): `MeshcatViewer` / `open_viewer` (a
+live view with the path, the goal and the planner's futures as overlays), `record_episode`
+(`Recording.save` writes the HTML), `MujocoScene` (the scene of any MuJoCo model),
+`MeshcatServer` / `shared_server` (on 127.0.0.1 unless asked otherwise) and `view_mode`.
 Submodules are imported on first use, so ``import course_lib.viz`` stays cheap.
 """
 

@@ -1,16 +1,10 @@
 """The Meshcat server process, bound to one address (loopback unless asked otherwise).
 
-meshcat 0.3.2's own ``meshcat.servers.zmqserver`` calls ``app.listen(port)`` without an
-address, so its web server listens on every interface of the machine. This script reuses
-its ``ZMQWebSocketBridge`` (the message handling, the scene tree, the static HTML) and
-only replaces the part that opens the sockets: the web server listens on ``--host`` and
-the zmq command socket always on 127.0.0.1 (it accepts scene commands from anyone who can
-reach it, so it never leaves the machine).
-
-It is run by path (``python -u _meshcat_bridge.py ...``) by `course_lib.viz.meshcat_server`,
-so it imports only meshcat and tornado, not course_lib. It prints ``zmq_url=...`` and
-``web_url=...`` once both sockets are bound, and exits by itself when the process that
-started it is gone (a kernel killed with SIGKILL leaves no server behind).
+meshcat 0.3.2's ``zmqserver`` listens on every interface; this script reuses its
+``ZMQWebSocketBridge`` and only opens the sockets itself: the web server on ``--host``, the
+zmq command socket (which obeys anyone who reaches it) always on 127.0.0.1. Run by path from
+`course_lib.viz.meshcat_server`, so it imports only meshcat and tornado. It prints
+``zmq_url=...`` and ``web_url=...`` once bound, and exits when its parent process is gone.
 """
 
 from __future__ import annotations

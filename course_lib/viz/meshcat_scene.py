@@ -1,19 +1,9 @@
-"""A Meshcat scene built from any compiled MuJoCo model (the view of thesis 3.1's task).
-
-The scene mirrors the model's kinematic tree in the simplest way that stays fast: one
-Meshcat node per body that has something to draw, placed in the world from ``xpos`` /
-``xmat``, and each geom a child node with its fixed pose relative to the body
-(``geom_pos`` / ``geom_quat``). Each frame only the moving bodies' transforms are sent,
-so the Car costs four small messages per step however many geoms it has.
-
-Every MuJoCo geom type is drawn: plane (a thin finite slab), height field and capsule
-(triangle meshes: the three.js bundled with meshcat 0.3.2 has no capsule), sphere,
-ellipsoid, cylinder (turned from three.js's y axis to MuJoCo's z axis), box and mesh.
-A type the scene does not know is skipped with a warning. Colours follow MuJoCo's rule:
-the geom's rgba, or its material's when the geom keeps the default grey.
-
-`MujocoScene` first describes the scene (a list of `SceneGeom`, no server needed), then
-`draw` sends it to any `meshcat.Visualizer`, live or recording (`course_lib.viz.recording`).
+"""A Meshcat scene built from any compiled MuJoCo model (the view of thesis 3.1's task): one
+node per body with something to draw, each geom a child at its fixed pose in the body, and
+per frame only the moving bodies' transforms (four small messages per step for the Car).
+Every geom type is drawn (capsules and height fields as triangle meshes: meshcat 0.3.2's
+three.js has no capsule); an unknown type is skipped with a warning. `MujocoScene`
+describes the scene without a server; `draw` sends it to any `meshcat.Visualizer`.
 """
 
 from __future__ import annotations
@@ -208,11 +198,8 @@ def floor_grid(half_x: float, half_y: float, spacing: float, rgba) -> mg.LineSeg
 
 
 class MujocoScene:
-    """The Meshcat description of a compiled MuJoCo model: nodes, geoms, camera.
-
-    ``root``: the node everything goes under; ``plane_half_size``: the size drawn for
-    infinite planes; ``grid_spacing``: metres between floor grid lines (None: no grid).
-    """
+    """The Meshcat description of a compiled MuJoCo model (nodes, geoms, camera) under the
+    node ``root``; ``grid_spacing``: metres between floor grid lines (None: no grid)."""
 
     def __init__(self, model: mujoco.MjModel, root: str = "mujoco",
                  plane_half_size: float = 5.0, grid_spacing: float | None = 0.5):
@@ -246,8 +233,7 @@ class MujocoScene:
             self.geoms.append(SceneGeom(body, g, path, geometry,
                                         geom_material(rgba, is_plane), local @ inner))
             if is_plane and grid_spacing is not None:
-                hx = float(geometry.lengths[0]) / 2
-                hy = float(geometry.lengths[1]) / 2
+                hx, hy = (float(length) / 2 for length in geometry.lengths[:2])
                 self.grids.append((path + "_grid", floor_grid(hx, hy, grid_spacing, rgba),
                                    local))
         drawn = sorted({sg.body for sg in self.geoms})
@@ -290,10 +276,8 @@ class MujocoScene:
     def set_camera(self, vis, data: mujoco.MjData, elevation_deg: float = 60.0,
                    zoom: float = 1.0) -> None:
         """Place the orbit camera on the -y side, looking down at the origin from
-        ``elevation_deg``, far enough back to frame the whole scene.
-
-        Meshcat 0.3.2's camera always orbits the world origin, and sits under
-        /Cameras/default/rotated, a y-up frame: a world point (x, y, z) is (x, z, -y) there.
+        ``elevation_deg``, far enough back to frame the scene. Meshcat 0.3.2's camera always
+        orbits the origin, under /Cameras/default/rotated, a y-up frame: (x, y, z) -> (x, z, -y).
         """
         check_positive("zoom", zoom)
         radius = self.camera_radius(data)

@@ -1,23 +1,14 @@
 """The Meshcat server of a kernel: started by us, bound to loopback, shared, closed cleanly.
 
-A Meshcat scene lives in a small server process: the kernel sends it scene commands over
-zmq, and browsers fetch the viewer and the scene from its web server. meshcat 0.3.2 starts
-that server in a way that does not suit a course machine (docs/meshcat.md, "The server"): it
-listens on every network interface, nobody reads its output pipes (after some hundreds of
-browser connections the pipe fills and the server hangs), ``Visualizer.close()`` raises,
-and the server outlives a killed kernel. `MeshcatServer` fixes each of these:
-
-- the web server listens on 127.0.0.1 unless the caller (or ``COURSE_LIB_MESHCAT_HOST``)
-  asks for another address; the zmq command socket is always on 127.0.0.1;
-- a port in use moves on to the next free one;
-- two daemon threads drain the server's stdout and stderr for its whole life;
-- `close()` closes every zmq socket with linger 0, kills and reaps the process and closes
-  its pipes; an ``atexit`` hook closes whatever is still open, and the server stops by
-  itself when the kernel that started it is gone;
-- a server that fails to start raises `MeshcatServerError` with its last output lines, so
-  that a lesson can catch it and go on without the 3D view.
-
-`shared_server()` gives one server per kernel, reused by every viewer.
+meshcat 0.3.2 starts its server in a way that does not suit a course machine
+(docs/meshcat.md, "The server"): it listens on every interface, nobody drains its pipes (it
+hangs after some hundreds of browser connections), ``Visualizer.close()`` raises, and it
+outlives a killed kernel. `MeshcatServer` binds the web server to 127.0.0.1 unless asked
+(or ``COURSE_LIB_MESHCAT_HOST``) and zmq always, moves past ports in use, drains both pipes
+in daemon threads, closes sockets, process and pipes in `close()` (and at exit; the server
+also stops when its kernel is gone), and raises `MeshcatServerError` with the server's last
+output when it cannot start, so a lesson can go on without 3D. `shared_server()` gives one
+server per kernel.
 """
 
 from __future__ import annotations
@@ -59,17 +50,14 @@ def resolve_host(host: str | None = None) -> str:
     else 127.0.0.1. Only IP literals (and ``localhost``) are accepted, so no name lookup
     is needed and the choice to listen beyond loopback is always explicit."""
     value = host if host is not None else os.environ.get(HOST_ENV, DEFAULT_HOST)
-    if not isinstance(value, str) or not value.strip():
-        raise ValueError(f"host: got {value!r}, expected an IP address such as '127.0.0.1'")
-    value = value.strip()
+    value = value.strip() if isinstance(value, str) else value
     if value == "localhost":
         return DEFAULT_HOST
     try:
-        ipaddress.ip_address(value)
+        ipaddress.ip_address(value if isinstance(value, str) else "")  # not an int address
     except ValueError:
-        raise ValueError(
-            f"host: got {value!r}, expected an IP address such as '127.0.0.1' "
-            "(or '0.0.0.0' to listen on every interface)") from None
+        raise ValueError(f"host: got {value!r}, expected an IP address such as '127.0.0.1' "
+                         "(or '0.0.0.0' to listen on every interface)") from None
     return value
 
 
@@ -103,16 +91,11 @@ class _Drain:
 
 
 class _Window(meshcat.visualizer.ViewerWindow):
-    """A zmq connection to a running server that does not start one and can be closed.
-
-    Unlike meshcat's own window it does not ask the server for its URL (it knows it), sets
-    a reply timeout so a dead server raises instead of hanging, and closes with linger 0.
-    """
+    """A zmq connection to a running server: it does not start one or ask for its URL, a
+    dead server raises (reply timeout) instead of hanging, and it closes with linger 0."""
 
     def __init__(self, zmq_url: str, web_url: str):  # noqa: D107 (the parent's is not called)
-        self.server_proc = None
-        self.zmq_url = zmq_url
-        self.web_url = web_url
+        self.server_proc, self.zmq_url, self.web_url = None, zmq_url, web_url
         self.connect_zmq()
 
     def connect_zmq(self) -> None:
@@ -139,12 +122,8 @@ _OPEN_SERVERS: weakref.WeakSet[MeshcatServer] = weakref.WeakSet()
 
 
 class MeshcatServer:
-    """One Meshcat server process; `visualizer()` gives connections to it.
-
-    ``host``: the web server's address (default 127.0.0.1, see `resolve_host`);
-    ``web_port`` / ``zmq_port``: the first ports tried, each moving up past ports in use;
-    ``start_timeout``: seconds to wait for the server to report its URLs.
-    """
+    """One Meshcat server process; `visualizer()` gives connections to it. ``web_port`` /
+    ``zmq_port`` are the first ports tried; ``start_timeout`` (s) waits for its URLs."""
 
     def __init__(self, host: str | None = None, web_port: int = DEFAULT_WEB_PORT,
                  zmq_port: int = DEFAULT_ZMQ_PORT, start_timeout: float = 30.0):
@@ -241,8 +220,7 @@ class MeshcatServer:
 
     def __repr__(self) -> str:
         state = "running" if self.is_alive() else "closed"
-        url = getattr(self, "web_url", "?")
-        return f"MeshcatServer({url}, pid {self.process.pid}, {state})"
+        return f"MeshcatServer({getattr(self, 'web_url', '?')}, pid {self.process.pid}, {state})"
 
 
 _SHARED: MeshcatServer | None = None
@@ -250,10 +228,8 @@ _SHARED_LOCK = threading.Lock()
 
 
 def shared_server(host: str | None = None, web_port: int = DEFAULT_WEB_PORT) -> MeshcatServer:
-    """The kernel's one Meshcat server, started on first use and reused afterwards.
-
-    Asking for another ``host`` than the running server's replaces it.
-    """
+    """The kernel's one Meshcat server, started on first use and reused (another ``host``
+    than the running server's replaces it)."""
     global _SHARED
     want = resolve_host(host)
     with _SHARED_LOCK:

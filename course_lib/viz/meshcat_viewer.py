@@ -7,13 +7,10 @@
             obs, r, c, term, trunc, info = env.step(policy(obs))
             viewer.update(env)                # ~1 ms: only the moving bodies are sent
 
-Overlays: the executed path (grows with each `update`), the current goal (a ring that
-follows ``env.goal_position``), and the planner's candidate futures (`show_futures`, from
-planar positions ``[K, H, 2]`` when a model can predict them). In a notebook the viewer
-displays itself: the live iframe where the browser can reach the server, else the static
-scene (see `course_lib.viz.recording.view_mode`). With COURSE_LIB_MODE=ci nothing waits
-for a browser or opens one. `open_viewer` returns None instead of raising when no server
-can be started, so a lesson goes on without 3D.
+Overlays: the executed path, the current goal and the planner's futures (`show_futures`).
+In a notebook the viewer shows the live iframe, or the static scene where the browser
+cannot reach the server (`course_lib.viz.recording.view_mode`); under COURSE_LIB_MODE=ci
+no browser is opened. `open_viewer` returns None when no server can be started.
 """
 
 from __future__ import annotations
@@ -33,11 +30,8 @@ PATH_CHUNK = 100  # points per path piece: each update resends only the newest p
 
 
 class MeshcatViewer:
-    """Shows an env with ``model`` / ``data`` in Meshcat and keeps it in step.
-
-    ``server``: a `MeshcatServer` to use (default: the kernel's shared one, started on
-    ``host`` / ``port``); ``open_browser``: open the URL in a browser tab (never in ci).
-    """
+    """Shows an env with ``model`` / ``data`` in Meshcat and keeps it in step; ``server``
+    defaults to the kernel's shared one (started on ``host`` / ``port``)."""
 
     def __init__(self, env=None, *, server: MeshcatServer | None = None, host: str | None = None,
                  port: int = 7000, open_browser: bool = False):
@@ -60,15 +54,16 @@ class MeshcatViewer:
 
     def show(self, env) -> None:
         """Draw the env's whole scene from its current state (after ``env.reset``)."""
-        self._check_env(env)
+        if not (hasattr(env, "model") and hasattr(env, "data")):
+            raise ValueError(f"env: got {type(env).__name__}, expected an env with MuJoCo "
+                             "'model' and 'data' (the Goal task has them)")
         self.vis["/mujoco"].delete()
         self.vis["/overlays"].delete()
         self.scene = MujocoScene(env.model)
         self.scene.draw(self.vis, env.data)
         # draw() placed every body: remember those poses, so updates send only changes
         self._last = {b: self.scene.body_pose(env.data, b) for b in self.scene.moving_bodies}
-        self._path = []
-        self._goal = None
+        self._path, self._goal = [], None
         self._follow(env)
 
     def update(self, env) -> None:
@@ -96,9 +91,8 @@ class MeshcatViewer:
                 self._goal = goal.copy()
 
     def show_futures(self, positions, start_xy=None, costs=None, chosen: int | None = None):
-        """Draw the planner's K candidate futures: ``positions`` ``[K, H, 2]`` planar
-        positions over the horizon H, from ``start_xy`` (default: the last path point);
-        ``costs`` ``[K]`` colours the costly ones, ``chosen`` marks the executed one."""
+        """Draw the planner's K futures ``[K, H, 2]`` from ``start_xy`` (default: the last
+        path point); see `overlays.futures_segments`."""
         if start_xy is None:
             if not self._path:
                 raise ValueError("start_xy: got None before any update, expected the robot's "
@@ -128,12 +122,6 @@ class MeshcatViewer:
             "<p>Static view: this browser cannot reach the kernel's live server "
             "(set COURSE_LIB_VIEW=live to change).</p>")
 
-    @staticmethod
-    def _check_env(env) -> None:
-        if not (hasattr(env, "model") and hasattr(env, "data")):
-            raise ValueError(f"env: got {type(env).__name__}, expected an env with MuJoCo "
-                             "'model' and 'data' (the Goal task has them)")
-
     def close(self) -> None:
         """Close this viewer's connection; the shared server stays for the next viewer
         (it is stopped at interpreter exit, or by `close_shared_server`)."""
@@ -149,8 +137,7 @@ class MeshcatViewer:
 
 
 def open_viewer(env=None, **kwargs) -> MeshcatViewer | None:
-    """A `MeshcatViewer`, or None with a warning when the server cannot be started, so
-    that a lesson continues without the 3D view."""
+    """A `MeshcatViewer`, or None with a warning when the server cannot be started."""
     try:
         return MeshcatViewer(env, **kwargs)
     except MeshcatServerError as err:

@@ -1,13 +1,6 @@
-"""Drawings laid over the MuJoCo scene for the lessons: where the robot went, where it
-should go, and what the planner considered (thesis 1.3-1.5 and 3.3).
-
-- the executed path: a line through the robot's planar positions;
-- the current goal: a green ring of the goal radius with a short post, visible from far;
-- the planner's candidate futures: one polyline per sampled action sequence, from the
-  robot through the H predicted positions (an array ``[K, H, 2]``); sequences whose
-  predicted cost is positive are drawn orange, the chosen one dark blue.
-
-Each function returns a meshcat object; callers decide where and when to send it.
+"""Drawings laid over the MuJoCo scene (thesis 1.3-1.5, 3.3), each a meshcat object: the
+executed path, the current goal (a ring with a post, visible from far), and the planner's
+candidate futures ``[K, H, 2]`` (costly ones orange, the chosen one dark blue).
 """
 
 from __future__ import annotations
@@ -62,33 +55,24 @@ def goal_marker(radius: float, rgba=GOAL_RGBA, height: float = 0.6) -> mg.LineSe
     theta = np.linspace(0.0, 2 * np.pi, 49)
     ring = np.stack([radius * np.cos(theta), radius * np.sin(theta)], -1)
     segments = np.stack([ring[:-1], ring[1:]], 1).reshape(-1, 2)
-    pts = lift(segments, 0.005)
-    post = np.array([[0, 0], [0, 0]], dtype=np.float32)
-    post_pts = lift(post, 0.0)
-    post_pts[2, 1] = height
-    points = np.concatenate([pts, post_pts], axis=1)
+    post = np.array([[0, 0], [0, 0], [0, height]], dtype=np.float32)  # x, y, z rows
+    points = np.concatenate([lift(segments, 0.005), post], axis=1)
     return mg.LineSegments(mg.PointsGeometry(points),
                            mg.LineBasicMaterial(color=hex_color(rgba)))
 
 
 def futures_segments(start_xy, positions, costs=None, chosen: int | None = None):
-    """The planner's K candidate futures as coloured line segments.
-
-    ``start_xy``: the robot's planar position; ``positions``: ``[K, H, 2]`` predicted
-    planar positions (horizon H, samples K); ``costs``: optional ``[K]`` predicted costs
-    (positive ones drawn orange); ``chosen``: optional index of the executed sequence.
-    """
+    """The planner's K candidate futures as coloured line segments from the robot's
+    ``start_xy``: ``positions`` ``[K, H, 2]`` (samples K, horizon H); optional ``costs``
+    ``[K]`` (positive ones drawn orange) and ``chosen``, the executed sequence's index."""
     pos = np.asarray(positions, dtype=np.float64)
-    if pos.ndim != 3 or pos.shape[2] != 2 or pos.shape[0] < 1 or pos.shape[1] < 1:
-        raise ValueError(f"positions: got an array of shape {pos.shape}, expected "
+    if pos.ndim != 3 or pos.shape[2] != 2 or 0 in pos.shape or not np.isfinite(pos).all():
+        raise ValueError(f"positions: got an array of shape {pos.shape}, expected finite "
                          "[K, H, 2] planar positions (K samples, horizon H)")
-    if not np.all(np.isfinite(pos)):
-        raise ValueError("positions: got non-finite values, expected finite positions")
     K, H, _ = pos.shape
     start = planar_points(np.reshape(start_xy, (1, 2)), "start_xy")
     chain = np.concatenate([np.broadcast_to(start, (K, 1, 2)), pos], axis=1)  # [K, H+1, 2]
     seg = np.stack([chain[:, :-1], chain[:, 1:]], axis=2)  # [K, H, 2 ends, 2]
-    assert seg.shape == (K, H, 2, 2)
     colours = np.broadcast_to(FUTURE_RGB, (K, 3)).copy()
     if costs is not None:
         c = np.asarray(costs, dtype=np.float64).reshape(-1)

@@ -1,16 +1,7 @@
-"""Record an episode as a Meshcat animation in one self-contained HTML file (thesis 3.1, 3.3).
-
-A recording needs no server and no browser: `OfflineWindow` takes the place of meshcat's
-zmq connection and keeps the scene (objects, transforms, properties, the animation) in
-memory, applying commands exactly as the server would; `static_html` then writes the
-scene and meshcat's bundled viewer (three.js included) into one HTML page that plays
-offline, in a browser, in JupyterLab, on JupyterHub or Colab.
-
-`record_episode` rolls a policy (any callable obs -> action, or "random" / "zero") out in
-an env that exposes ``model`` / ``data`` (the Goal task does), one animation key per
-env step at real-time speed, with the executed path growing as the car drives and the
-goal ring following the goal. `view_mode` says whether a notebook's browser can reach the
-live server or should get the static inline view (see its docstring for what is detected).
+"""Record an episode as a Meshcat animation in one self-contained HTML file (thesis 3.1, 3.3)
+that plays offline, with no server: `record_episode` draws into an `OfflineWindow` (an
+in-memory scene) and `static_html` writes it with meshcat's bundled viewer. `view_mode`
+says whether a notebook's browser can reach the live server instead.
 """
 
 from __future__ import annotations
@@ -42,21 +33,15 @@ PATH_CHUNK = 25  # env steps per path piece: the path appears piece by piece as 
 
 def view_mode() -> str:
     """``"live"`` when the notebook's browser can reach a server on the kernel's machine,
-    else ``"static"`` (the scene is embedded in the notebook output instead).
-
-    $COURSE_LIB_VIEW = live | static decides when set. Otherwise static is chosen on
-    JupyterHub ($JUPYTERHUB_API_TOKEN or $JUPYTERHUB_USER), Colab ($COLAB_RELEASE_TAG or
-    google.colab imported) and kernels reached over SSH ($SSH_CONNECTION), where the
-    browser runs elsewhere and 127.0.0.1 is not the kernel's machine. A remote JupyterLab
-    that none of these reveal needs COURSE_LIB_VIEW=static.
-    """
+    else ``"static"`` (the scene embedded in the output). $COURSE_LIB_VIEW = live | static
+    decides when set; else static on JupyterHub, Colab and over SSH, where 127.0.0.1 is not
+    the kernel's machine (a remote JupyterLab none of these reveal needs it set)."""
     forced = os.environ.get(VIEW_ENV, "").strip().lower()
     if forced:
         return check_choice(VIEW_ENV, forced, ("live", "static"))
     remote = ("JUPYTERHUB_API_TOKEN", "JUPYTERHUB_USER", "COLAB_RELEASE_TAG", "SSH_CONNECTION")
-    if any(os.environ.get(key) for key in remote) or "google.colab" in sys.modules:
-        return "static"
-    return "live"
+    remote = any(os.environ.get(key) for key in remote) or "google.colab" in sys.modules
+    return "static" if remote else "live"
 
 
 class OfflineWindow:
@@ -159,13 +144,8 @@ class Recording:
 
     def __init__(self, page: str, steps: int, fps: float, episode_return: float,
                  episode_cost: float, goals: int, path: np.ndarray):
-        self.html = page
-        self.steps = steps
-        self.fps = fps
-        self.episode_return = episode_return
-        self.episode_cost = episode_cost
-        self.goals = goals
-        self.path = path
+        self.html, self.steps, self.fps, self.goals, self.path = page, steps, fps, goals, path
+        self.episode_return, self.episode_cost = episode_return, episode_cost
 
     @property
     def size_bytes(self) -> int:
@@ -196,8 +176,7 @@ class Recording:
 
 
 def resolve_policy(policy, env, seed: int | None):
-    """A callable obs -> action from "random" (uniform in the action box, seeded),
-    "zero", or any callable."""
+    """A callable obs -> action from "random" (uniform, seeded), "zero", or a callable."""
     low = np.asarray(env.action_space.low, dtype=np.float64)
     high = np.asarray(env.action_space.high, dtype=np.float64)
     if callable(policy):
@@ -230,9 +209,8 @@ def _goal_pose(env) -> np.ndarray:
 
 def record_episode(env, policy="random", steps: int | None = None, seed: int | None = 0,
                    fps: float | None = None, show_path: bool = True) -> Recording:
-    """Roll ``policy`` out for ``steps`` env steps (None: until the episode ends) from
-    ``env.reset(seed=seed)`` and record it as a Meshcat animation at ``fps`` frames per
-    second (default: real time, 1 / env.dt)."""
+    """Roll ``policy`` out for ``steps`` env steps (None: the whole episode) from
+    ``env.reset(seed=seed)``, recorded at ``fps`` (default: real time, 1 / env.dt)."""
     for attr in ("model", "data", "reset", "step", "action_space"):
         if not hasattr(env, attr):
             raise ValueError(f"env: got {type(env).__name__} without {attr!r}, expected a "
@@ -248,11 +226,11 @@ def record_episode(env, policy="random", steps: int | None = None, seed: int | N
     scene.draw(vis, env.data)
     has_goal = hasattr(env, "goal_position")
     if has_goal:
-        radius = float(getattr(env, "goal_radius", 0.3))
-        vis["/overlays/goal"].set_object(overlays.goal_marker(radius))
+        vis["/overlays/goal"].set_object(overlays.goal_marker(getattr(env, "goal_radius", 0.3)))
         vis["/overlays/goal"].set_transform(_goal_pose(env))
     anim = meshcat.animation.Animation(default_framerate=fps)
-    positions = [np.asarray(env.robot_pos, dtype=np.float64)[:2]] if hasattr(env, "robot_pos") else []
+    track = hasattr(env, "robot_pos")
+    positions = [np.asarray(env.robot_pos, dtype=np.float64)[:2]] if track else []
     ret = cost = 0.0
     goals = t = 0
     while steps is None or t < steps:
