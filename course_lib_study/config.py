@@ -229,10 +229,10 @@ class StudyConfig(RunConfig):
         return make_planner(self.plan.planner, model, env.action_space, **kwargs)
 
     def make_agent(self, model, env):
-        from course_lib.mpc.agent import MPCAgent
+        from course_lib_study.agents import ReplanningAgent
 
-        agent = MPCAgent(self.make_planner(model, env), env.action_space,
-                         replan_every=self.study.replan_every)
+        agent = ReplanningAgent(self.make_planner(model, env), env.action_space,
+                                replan_every=self.study.replan_every)
         if self.study.shield in ("mpc", "both"):
             from course_lib.safety import ShieldedAgent
 
@@ -244,9 +244,9 @@ class StudyConfig(RunConfig):
             from course_lib.safety import ShieldedAgent
 
             return ShieldedAgent(self.make_shield(env, None), hold=self.study.random_hold)
-        from course_lib.mpc.agent import RandomAgent
+        from course_lib_study.agents import HeldRandomAgent
 
-        return RandomAgent(env.action_space, hold=self.study.random_hold)
+        return HeldRandomAgent(env.action_space, hold=self.study.random_hold)
 
     def make_shield(self, env, model=None):
         """The shield of thesis 1.6 for one phase: around random exploration (``model``

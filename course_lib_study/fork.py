@@ -137,9 +137,7 @@ def cmd_fork(args) -> int:
     overrides = core.given_settings(args, SETTINGS)
     at = None if args.at is None else core.parse_int("--at", args.at, 1)
     fork(args.source, args.out, at, refit=args.refit, **overrides)
-    quiet = {**({"progress": False} if args.no_progress else {}),
-             **({"verbose": False} if args.quiet else {})}
-    train(out=args.out, resume=True, config_class=StudyConfig, **quiet)
+    train(out=args.out, resume=True, config_class=StudyConfig, **core.quiet_overrides(args))
     return 0
 
 

@@ -44,7 +44,6 @@ def register(subparsers) -> None:
 def run_policy(run_dir, iteration: int | None, seed: int):
     """(env id, env, policy) of a trained run: its MPC agent over a checkpoint's model, each
     decision held for the run's action repeat, so the recording shows every env step."""
-    from course_lib.mpc.loop import make_agent, make_env
     from course_lib.mpc.runfolder import RunFolder
 
     folder = RunFolder.open(run_dir)
@@ -57,9 +56,8 @@ def run_policy(run_dir, iteration: int | None, seed: int):
     checkpoint = folder.checkpoint_path(iteration)
     if not checkpoint.exists():
         raise ValueError(f"--iteration: got {iteration}, but {checkpoint} does not exist")
-    env = make_env(config.replace(action_repeat=1))  # the run's observations, every step
-    model = config.load_model(checkpoint)
-    agent = make_agent(config, model, env)
+    env = config.replace(action_repeat=1).make_env()  # the run's observations, every step
+    agent = config.make_agent(config.load_model(checkpoint), env)
     agent.reset(seed)
     repeat, state = int(config.get("action_repeat")), {"t": 0, "action": None}
 

@@ -1,6 +1,4 @@
-"""Commands ``train``, ``evaluate``, ``compare`` and ``demo`` (thesis 3.3-3.5).
-
-::
+"""Commands ``train``, ``evaluate``, ``compare`` and ``demo`` (thesis 3.3-3.5)::
 
     python -m course_lib train --env course_lib/SafeCarGoal1-v0 --preset fast --planner rs \\
         --seed 0 --out runs/car-rs                      # any RunConfig value: --horizon 8 ...
@@ -9,10 +7,9 @@
     python -m course_lib compare runs/car-rs runs/car-cem --out compare.png
     python -m course_lib demo                           # point mass, about a minute
 
-Every value is read as text and checked by `RunConfig`, so a bad one ends in a one-line
-``error: NAME: got ..., expected ...`` and exit code 2 (see `course_lib.cli`). A package
-that extends `RunConfig` gets the same commands over its own config class and presets
-with `register(subparsers, Settings(...))`.
+Every value is checked by `RunConfig`: a bad one ends in one line ``error: NAME: got ...,
+expected ...`` and exit code 2. A package that extends `RunConfig` gets the same commands
+over its own config class and presets with `register(subparsers, Settings(...))`.
 """
 
 from __future__ import annotations
@@ -100,13 +97,9 @@ def given_settings(args, settings: Settings) -> dict:
 
 
 def _config_from_args(args, settings: Settings) -> tuple[RunConfig, dict]:
-    overrides = given_settings(args, settings)
+    overrides = {**given_settings(args, settings), **quiet_overrides(args)}
     if args.env is not None:
         overrides["env_id"] = args.env
-    if args.no_progress:
-        overrides["progress"] = False
-    if args.quiet:
-        overrides["verbose"] = False
     if getattr(args, "config", None) is not None:
         if args.preset is not None:
             raise ValueError("--config: starts from a saved config instead of a preset; "
@@ -147,7 +140,7 @@ def _check_env(env_id: str) -> None:
         raise ValueError(f"--env: got {env_id!r}, expected one of {list(ENV_IDS)}")
 
 
-def _quiet(args) -> dict:
+def quiet_overrides(args) -> dict:
     """--no-progress and --quiet as the overrides a resumed run may take."""
     return {**({"progress": False} if args.no_progress else {}),
             **({"verbose": False} if args.quiet else {})}
@@ -164,7 +157,7 @@ def cmd_train(args) -> int:
         if given - {"iterations"} or args.env is not None:
             bad = sorted(given - {"iterations"}) + (["env"] if args.env is not None else [])
             raise ValueError(f"--resume: the run keeps its own config; cannot change {bad}")
-        overrides = _quiet(args)
+        overrides = quiet_overrides(args)
         if args.iterations is not None:
             overrides["iterations"] = _convert(settings.config_class, "iterations",
                                                args.iterations)
@@ -224,9 +217,8 @@ def cmd_demo(args) -> int:
     extra = DEMO_POINT_MASS if args.env == "course_lib/PointMass-v0" else {}
     config = make_config("fast", base=extra, env_id=args.env, planner=args.planner, seed=seed)
     out = Path(args.out) if args.out else _fresh(Path("runs") / "demo")
-    print(f"demo: {config.env_id}, planner {config.plan.planner}, {config.loop.iterations} "
-          "iterations; "
-          f"run folder {out}")
+    print(f"demo: {config.env_id}, planner {config.plan.planner}, "
+          f"{config.loop.iterations} iterations; run folder {out}")
     result = train(config, out=out)
     from course_lib.mpc.plots import save_run_figures
 

@@ -30,10 +30,8 @@ Public API (stable; the learning loop of Algorithms 3 and 4 is built on it)::
     model.save("model.pt"); model = DynamicsModel.load("model.pt", device="auto")
     errors = multi_step_error(model, buffer, horizon=10)   # open-loop RMSE per step, [H]
 
-``model.state_dim``, ``action_dim``, ``n_members`` (E; 1 for one network), ``device`` and
-``config`` are attributes. ``fit`` refits the standardisation on each new training split (as
-the thesis standardises each iteration's data) and continues from the current weights, or
-with ``warm_start=False`` starts from a fresh initialisation drawn from the seed.
+``fit`` refits the standardisation on each new training split (as the thesis standardises
+each iteration's data); ``warm_start=False`` starts from fresh weights drawn from the seed.
 """
 
 from course_lib.models.checkpoint import CheckpointError

@@ -9,24 +9,15 @@
     train(out="runs/pm-cem", resume=True)            # after Ctrl-C or a kill: nothing lost
     evaluate("runs/pm-cem", episodes=10)
 
-`MPCAgent` is the receding-horizon controller, `run_episode` drives any 6-tuple CMDP env,
-`ActionRepeat` holds each action for k env steps. The run folder's layout is in
-`course_lib.mpc.runfolder`; the figures in `course_lib.mpc.plots`.
+`MPCAgent` is the receding-horizon controller and `run_episode` drives any 6-tuple CMDP
+env; the run folder's layout is in `course_lib.mpc.runfolder`, the figures in `plots`.
 """
 
 from course_lib.mpc.agent import ActionRepeat, Episode, MPCAgent, RandomAgent, run_episode
 from course_lib.mpc.config import PRESETS, LoopConfig, PlanConfig, RunConfig, make_config
-from course_lib.mpc.loop import (
-    RunResult,
-    evaluate,
-    make_agent,
-    make_env,
-    make_model,
-    summarize,
-    train,
-)
+from course_lib.mpc.loop import RunResult, evaluate, make_agent, summarize, train
 from course_lib.mpc.runfolder import COLUMNS, RunFolder, read_progress
 
 __all__ = ["COLUMNS", "PRESETS", "LoopConfig", "PlanConfig", "ActionRepeat", "Episode", "MPCAgent", "RandomAgent",
            "RunConfig", "RunFolder", "RunResult", "evaluate", "make_agent", "make_config",
-           "make_env", "make_model", "read_progress", "run_episode", "summarize", "train"]
+           "read_progress", "run_episode", "summarize", "train"]

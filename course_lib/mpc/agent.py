@@ -24,24 +24,16 @@ class MPCAgent:
     """Model predictive control: plan H steps ahead, apply the first action, repeat (1.3).
 
     ``action_space`` (optional) is checked against the planner's bounds, so an agent built
-    for one env cannot silently drive another. ``replan_every`` n > 1 applies the first n
-    actions of each plan before planning again (the planner's warm start moves on with
-    them): a car then follows one plan for n decisions instead of switching between
-    equally good ones at every decision, for 1/n of the planning time.
+    for one env cannot silently drive another.
     """
 
-    def __init__(self, planner: Planner, action_space=None, replan_every: int = 1):
+    def __init__(self, planner: Planner, action_space=None):
         if not isinstance(planner, Planner):
             raise ValueError(f"planner: got {type(planner).__name__}, expected a Planner")
         if action_space is not None:
             planner.check_action_space(action_space)
         self.planner = planner
-        self.replan_every = check_int("replan_every", replan_every)
-        if self.replan_every > planner.horizon:
-            raise ValueError(f"replan_every: got {replan_every}, expected at most the "
-                             f"horizon {planner.horizon}")
         self.last_info: PlanInfo | None = None
-        self._queue: list[np.ndarray] = []
 
     def reset(self, seed: int | None = None) -> None:
         """Start an episode: forget the warm start; with ``seed``, restart the sampling."""
@@ -50,46 +42,27 @@ class MPCAgent:
         else:
             self.planner.seed(seed)
         self.last_info = None
-        self._queue = []
 
     def act(self, obs) -> np.ndarray:
-        """The first action of the best plan from ``obs`` (receding horizon), or with
-        ``replan_every`` > 1 the next unused action of the current plan."""
-        if self._queue:
-            self.planner.advance()
-            return self._queue.pop(0)
+        """The first action of the best plan from ``obs`` (receding horizon)."""
         action, self.last_info = self.planner.plan(obs)
-        chosen = self.last_info.chosen
-        self._queue = [chosen[j].astype(np.float64) for j in range(1, self.replan_every)]
         return action
 
 
 class RandomAgent:
-    """Uniform random actions in the action box: the data of iteration 1 (Algorithm 3).
+    """Uniform random actions in the action box: the data of iteration 1 (Algorithm 3)."""
 
-    ``hold`` > 1 keeps each drawn action for that many decisions. Uniform noise drawn
-    afresh every step averages out, so a randomly driven car hardly moves; held actions
-    reach the speeds a planner drives at, so the model sees them before it plans with
-    them. ``hold=1`` is the thesis.
-    """
-
-    def __init__(self, action_space, seed: int = 0, hold: int = 1):
+    def __init__(self, action_space, seed: int = 0):
         self.low = np.asarray(action_space.low, dtype=np.float64)
         self.high = np.asarray(action_space.high, dtype=np.float64)
-        self.hold = check_int("hold", hold)
         self.rng = np.random.default_rng(seed)
-        self._action, self._left = None, 0
 
     def reset(self, seed: int | None = None) -> None:
         if seed is not None:
             self.rng = np.random.default_rng(seed)
-        self._action, self._left = None, 0
 
     def act(self, obs) -> np.ndarray:
-        if self._left == 0:
-            self._action, self._left = self.rng.uniform(self.low, self.high), self.hold
-        self._left -= 1
-        return self._action.copy()
+        return self.rng.uniform(self.low, self.high)
 
 
 class ActionRepeat(PassThrough):

@@ -1,20 +1,13 @@
-"""Every setting of a learning-loop run, the presets ``thesis`` and ``fast``, and the CI
-shrink (thesis 3.3-3.4).
+"""Every setting of a learning-loop run and the presets ``thesis`` and ``fast`` (3.3-3.4).
 
-A `RunConfig` names the env and the seed and holds three groups: ``loop`` (Algorithm 3 or
-4: how much data, how many rounds), ``model`` (chapter 2: the `ModelConfig` of
-`course_lib.models` itself, not a copy) and ``plan`` (1.4-1.5: the planner and its
-objective). Setting names are unique across the groups, so a change can name a setting
-flat (``config.replace(horizon=8)``, ``--horizon 8``) or by group (``plan={...}``); the
-one name two groups share, ``init_std``, means the planner's (CEM's first sigma).
-
-Presets are plain dicts of overrides on the defaults (which are the thesis's numbers);
-``COURSE_LIB_MODE=ci`` caps a preset's budgets so a notebook or a test runs in seconds,
-and anything the caller sets explicitly wins over both.
-
-A `RunConfig` also builds the run's parts (`make_env`, `make_model`, `make_planner`,
-`make_agent`, `random_agent`, `after_fit`): the loop calls only these, so a package beside
-the core extends the loop by subclassing `RunConfig` and adding a group of its own.
+A `RunConfig` holds three groups, ``loop`` (Algorithm 3 or 4), ``model`` (chapter 2: the
+`ModelConfig` itself) and ``plan`` (1.4-1.5: the planner and its objective), whose
+setting names are unique, so ``config.replace(horizon=8)`` and ``--horizon 8`` name one
+flat (docs/design.md, "Presets and modes"). Presets are dicts of overrides on the thesis's
+defaults; ``COURSE_LIB_MODE=ci`` caps their budgets; explicit values win over both. The
+loop builds a run's parts only through a config's methods (`make_env`, `make_model`,
+`make_planner`, `make_agent`, `random_agent`, `after_fit`): a package beside the core
+extends the loop by subclassing `RunConfig` with a group of its own.
 """
 
 from __future__ import annotations
@@ -27,13 +20,7 @@ from dataclasses import dataclass, field, fields
 from course_lib import modes
 from course_lib.models import DynamicsModel, ModelConfig
 from course_lib.planners import PLANNERS, RULES, Objective
-from course_lib.validation import (
-    check_bool,
-    check_choice,
-    check_int,
-    check_number,
-    check_optional,
-)
+from course_lib.validation import check_bool, check_choice, check_int, check_number, check_optional
 
 
 @dataclass
@@ -149,10 +136,9 @@ class RunConfig:
             if not isinstance(getattr(self, name), kind):
                 raise ValueError(f"{name}: got {type(getattr(self, name)).__name__}, "
                                  f"expected a {kind.__name__}")
-        if not isinstance(self.env_id, str):
-            raise ValueError(f"env_id: got {self.env_id!r}, expected an env id string")
-        if not isinstance(self.env_kwargs, dict):
-            raise ValueError(f"env_kwargs: got {self.env_kwargs!r}, expected a dict")
+        for name, kind in (("env_id", str), ("env_kwargs", dict)):
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"{name}: got {getattr(self, name)!r}, expected a {kind.__name__}")
         check_int("seed", self.seed, 0)
         check_optional(check_int, "threads", self.threads, 1)
         check_bool("progress", self.progress)
@@ -250,7 +236,7 @@ class RunConfig:
         """A fresh model with the run's chapter-2 settings."""
         return self.model_class(state_dim, action_dim, self.model)
 
-    def load_model(self, path):
+    def load_model(self, path):  # a checkpoint of this run's model class
         return self.model_class.load(path, device=self.device)
 
     def make_planner(self, model, env):
@@ -273,7 +259,7 @@ class RunConfig:
         return RandomAgent(env.action_space)
 
     def after_fit(self, model, buffer, iteration: int, folder, env, log) -> None:
-        """Called after each fit, before the checkpoint is saved (nothing in the core)."""
+        """Called after each fit, before its checkpoint is saved (a no-op here)."""
 
 
 def _replace_group(name: str, base, values: dict):

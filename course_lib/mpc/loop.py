@@ -1,15 +1,11 @@
 """The learning loop of the thesis: collect, fit, plan, repeat (thesis 3.3, Algorithms 3 and 4).
 
-Iteration 1 collects ``random_episodes`` episodes of random actions; every iteration then
-fits the model (on the whole replay buffer, Algorithm 4, or on the newest data only,
-Algorithm 3), saves a checkpoint, and runs ``eval_episodes`` separate MPC episodes that
-report J_r and J_c. Iterations 2, 3, ... first collect ``episodes_per_iteration`` MPC
-episodes with the previous model, which join the data.
-
-Every episode and every fit is committed to the run folder as soon as it ends
-(`RunFolder`), and every random choice is derived from (seed, iteration, phase, episode),
-so a run killed at any moment and resumed with ``train(..., resume=True)`` produces the
-same rows as one that was never interrupted.
+Iteration 1 collects random episodes; every iteration fits the model (on the whole replay
+buffer, Algorithm 4, or on the newest data, Algorithm 3), saves a checkpoint and runs
+separate evaluation episodes (J_r, J_c); iterations 2, 3, ... first add MPC episodes of
+the previous model to the data. Each episode and fit is committed to the run folder as it
+ends and every random choice derives from (seed, iteration, phase, episode), so a killed
+run resumed with ``train(..., resume=True)`` gives the rows of an uninterrupted one.
 """
 
 from __future__ import annotations
@@ -28,19 +24,8 @@ from course_lib.validation import check_int
 NAN = float("nan")
 
 
-def make_env(config: RunConfig):
-    """The CMDP env of a run (`RunConfig.make_env`)."""
-    return config.make_env()
-
-
-def make_model(config: RunConfig, state_dim: int, action_dim: int, env=None):
-    """A fresh model with the run's chapter-2 settings (`RunConfig.make_model`)."""
-    return config.make_model(state_dim, action_dim, env)
-
-
 def make_agent(config: RunConfig, model, env):
-    """The MPC agent of a run over ``model`` for ``env`` (`RunConfig.make_agent`)."""
-    return config.make_agent(model, env)
+    return config.make_agent(model, env)  # the MPC agent of a run (RunConfig.make_agent)
 
 
 def folder_buffer(folder: RunFolder, state_dim: int, action_dim: int,
@@ -328,5 +313,5 @@ def _write(line: str, log) -> None:
     tqdm.write(line)
 
 
-__all__ = ["RunResult", "episode_seed", "evaluate", "folder_buffer", "make_agent", "make_env",
-           "make_model", "summarize", "train"]
+__all__ = ["RunResult", "episode_seed", "evaluate", "folder_buffer", "make_agent", "summarize",
+           "train"]

@@ -7,8 +7,7 @@
 * `plot_compare`: several runs' return and cost against env steps in one figure (the MPC
   runs and the TRPO baseline write the same progress.csv columns).
 * `plot_cem_iterations`: one CEM decision's Gaussian narrowing over its iterations (1.5).
-* `lr_sweep` and `plot_lr_sweep`: one network fitted at several learning rates on the
-  same data, and its curves side by side (Fig. 24-25: over- and underfitting).
+* `lr_sweep`, `plot_lr_sweep`: one net fitted at several learning rates (Fig. 24-25).
 
 Figures are built with `matplotlib.figure.Figure` (no pyplot state), so they can be saved
 from a script and shown in a notebook alike.

@@ -12,10 +12,10 @@ Layout (docs/design.md, "Run folder")::
     RUN/figures/*.png               the loop's figures
     RUN/summary.json                the final evaluation, when the run is complete
 
-Every file is written to a temporary name and renamed into place, so a file either exists
-whole or not at all. The episode files are the truth: progress.csv and the replay buffer
-are rebuilt from them, which is what lets `course_lib.mpc.loop.train` resume a killed run
-exactly where it stopped (only the episode or fit in flight is redone).
+Every file is written to a temporary name and renamed into place, so it exists whole or
+not at all. The episode files are the truth: progress.csv and the replay buffer are
+rebuilt from them, so a killed run resumes where it stopped (only the work in flight is
+redone).
 """
 
 from __future__ import annotations
@@ -26,11 +26,11 @@ import io
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from course_lib.models.checkpoint import atomic_write
 from course_lib.mpc.config import RunConfig
 
 COLUMNS = ["iteration", "episode", "env_steps", "ep_return", "ep_cost", "goals", "plan_ms",
@@ -40,22 +40,9 @@ PHASES = ("random", "mpc", "eval")
 _ARRAYS = ("states", "actions", "next_states", "rewards", "costs", "dones")
 
 
-def _atomic(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-
-
 def atomic_write_text(path, text: str) -> None:
     """Write ``text`` to ``path`` atomically (temporary file, then rename)."""
-    _atomic(Path(path), lambda f: f.write(text.encode()))
+    atomic_write(path, lambda f: f.write(text.encode()))
 
 
 def atomic_write_json(path, obj) -> None:
@@ -63,7 +50,7 @@ def atomic_write_json(path, obj) -> None:
 
 
 def atomic_savez(path, **arrays) -> None:
-    _atomic(Path(path), lambda f: np.savez(f, **arrays))
+    atomic_write(path, lambda f: np.savez(f, **arrays))
 
 
 @contextlib.contextmanager
@@ -106,9 +93,8 @@ def _alive(pid: int) -> bool:
     return True
 
 
-# The libraries whose versions decide a run's numbers: MuJoCo's physics changes between
-# releases (4.0.1 and 4.1.0 give the same random episode returns to about 1e-2 on some
-# Goal1 seeds), and so can PyTorch's kernels.
+# The libraries whose versions decide a run's numbers (MuJoCo's physics changes between
+# releases, and so can PyTorch's kernels).
 VERSIONED = ("course_lib", "mujoco", "torch", "numpy", "gymnasium", "scikit-learn")
 
 

@@ -10,11 +10,9 @@ Every planner meets the model only through one batched ``predict`` call per hori
     action, info = planner.plan(obs)        # info.returns, info.costs: [K]; info.chosen: [H, A]
 
 ``RandomShooting`` is Algorithm 1, ``CEM`` Algorithm 2, ``RobustCEM`` CEM with
-feasibility-first elites and worst-case ensemble cost (Liu et al. 2020).
-`make_planner` builds one by its short name (``rs``, ``cem``, ``rce``). A planner's
-``cost_fn`` replaces the model's costs by ones computed from the predicted states, and
-``reward_fn`` does the same for the rewards: the extension point through which other
-packages give a planner a cost or reward of their own.
+feasibility-first elites and worst-case ensemble cost (Liu et al. 2020); `make_planner`
+builds one by its short name. ``cost_fn`` / ``reward_fn`` replace the model's costs or
+rewards by ones computed from the predicted states (an extension point).
 """
 
 from __future__ import annotations

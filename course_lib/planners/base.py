@@ -70,15 +70,12 @@ def check_bounds(action_low, action_high, action_dim: int,
     if not (low < high).all():
         raise ValueError(f"action_low, action_high: got {low.tolist()} and {high.tolist()}, "
                          "expected low < high in every entry")
-    if action_space is not None:
-        env_low = np.asarray(action_space.low, dtype=np.float64).reshape(-1)
-        env_high = np.asarray(action_space.high, dtype=np.float64).reshape(-1)
-        if env_low.shape != low.shape or not np.allclose(env_low, low):
-            raise ValueError(f"action_low: got {low.tolist()}, expected the env's action "
-                             f"space low {env_low.tolist()}")
-        if env_high.shape != high.shape or not np.allclose(env_high, high):
-            raise ValueError(f"action_high: got {high.tolist()}, expected the env's action "
-                             f"space high {env_high.tolist()}")
+    for name, side, mine in (("low", "low", low), ("high", "high", high)):
+        env = None if action_space is None else np.asarray(
+            getattr(action_space, side), dtype=np.float64).reshape(-1)
+        if env is not None and (env.shape != mine.shape or not np.allclose(env, mine)):
+            raise ValueError(f"action_{name}: got {mine.tolist()}, expected the env's action "
+                             f"space {name} {env.tolist()}")
     return low, high
 
 
@@ -118,16 +115,12 @@ class Planner(abc.ABC):
         if not isinstance(self.objective, Objective):
             raise ValueError(f"objective: got {type(objective).__name__}, expected an Objective")
         self.record_states = bool(record_states)
-        if cost_fn is not None and not callable(cost_fn):
-            raise ValueError(f"cost_fn: got {type(cost_fn).__name__}, expected a callable "
-                             "(state [S], states [E, K, H+1, S], costs [E, K, H]) -> costs "
-                             "[E, K, H]")
-        self.cost_fn = cost_fn  # costs computed from the predicted states (None: the model's)
-        if reward_fn is not None and not callable(reward_fn):
-            raise ValueError(f"reward_fn: got {type(reward_fn).__name__}, expected a callable "
-                             "(state [S], states [E, K, H+1, S], rewards [E, K, H]) -> "
-                             "rewards [E, K, H]")
-        self.reward_fn = reward_fn  # the same for the rewards
+        for name, fn in (("cost_fn", cost_fn), ("reward_fn", reward_fn)):
+            if fn is not None and not callable(fn):
+                raise ValueError(f"{name}: got {type(fn).__name__}, expected a callable (state "
+                                 "[S], states [E, K, H+1, S], values [E, K, H]) -> [E, K, H]")
+        # costs / rewards computed from the predicted states (None: the model's own)
+        self.cost_fn, self.reward_fn = cost_fn, reward_fn
         self._low_t = torch.as_tensor(self.low, dtype=torch.float32)
         self._high_t = torch.as_tensor(self.high, dtype=torch.float32)
         self.generator = torch.Generator()
@@ -144,19 +137,15 @@ class Planner(abc.ABC):
 
     def reset(self) -> None:
         """Forget what the previous decision left behind (called at each episode start),
-        the derived cost's and reward's memory too (any that has a ``reset``)."""
-        self._forget_derived()
-
-    def advance(self) -> None:
-        """One decision passed without a plan (the agent applied a stored action): a
-        planner with a warm start moves it on by one step. A derived cost or reward
-        that remembers past decisions forgets them (it could not follow the motion)."""
-        self._forget_derived()
-
-    def _forget_derived(self) -> None:
+        the memory of a derived cost or reward too (one that has a ``reset``)."""
         for fn in (self.cost_fn, self.reward_fn):
             if hasattr(fn, "reset"):
                 fn.reset()
+
+    def advance(self) -> None:
+        """A decision passed without a plan (the agent applied a stored action): a warm
+        start moves on one step; a derived cost or reward with a memory forgets it."""
+        Planner.reset(self)
 
     def check_action_space(self, action_space) -> None:
         """Raise ValueError unless this planner's bounds are the env's action space."""

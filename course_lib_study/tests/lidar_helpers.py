@@ -8,7 +8,8 @@ import torch
 
 import course_lib
 from course_lib.envs.lidar import pseudo_lidar
-from course_lib.mpc.agent import ActionRepeat, RandomAgent
+from course_lib.mpc.agent import ActionRepeat
+from course_lib_study.agents import HeldRandomAgent
 
 I3 = np.eye(3)
 
@@ -29,7 +30,7 @@ def drive(robot: str, k: int = 4, decisions: int = 250, episodes: int = 3):
     yaw, hazard positions), the summed cost and the summed reward."""
     env = course_lib.make(f"course_lib/Safe{robot}Goal1-v0")
     wrapped = ActionRepeat(env, k)
-    agent = RandomAgent(env.action_space, seed=0, hold=4)
+    agent = HeldRandomAgent(env.action_space, seed=0, hold=4)
     out = []
     for ep in range(episodes):
         obs, _ = wrapped.reset(seed=ep)

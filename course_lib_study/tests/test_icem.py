@@ -11,10 +11,10 @@ import pytest
 import torch
 from gymnasium.spaces import Box
 
-from course_lib.mpc.agent import MPCAgent
 from course_lib.planners import CEM, RobustCEM
 from course_lib.protocols import Prediction
 from course_lib_study import StudyConfig
+from course_lib_study.agents import ReplanningAgent
 from course_lib_study.icem import ICEM, RobustICEM
 
 
@@ -131,7 +131,7 @@ def test_replan_every_follows_one_plan_for_n_decisions():
     model = TwoWays()
     planner = CEM(model, [-1.0], [1.0], horizon=5, n_samples=30, n_elites=5,
                   n_iterations=2, var_threshold=0.0, seed=0)
-    agent = MPCAgent(planner, replan_every=3)
+    agent = ReplanningAgent(planner, replan_every=3)
     agent.reset(seed=0)
     x = np.zeros(1)
     first = agent.act(x)
@@ -145,7 +145,7 @@ def test_replan_every_follows_one_plan_for_n_decisions():
     agent.act(x)
     assert model.calls == 4 * 5  # the fourth decision plans again
     with pytest.raises(ValueError, match="replan_every: got 6, expected at most the horizon 5"):
-        MPCAgent(planner, replan_every=6)
+        ReplanningAgent(planner, replan_every=6)
     with pytest.raises(ValueError, match="replan_every: got 0, expected an integer >= 1"):
         study(replan_every=0)
     with pytest.raises(ValueError, match="replan_every: got 6, expected at most horizon = 5"):

@@ -17,6 +17,7 @@ from course_lib.mpc.runfolder import RunFolder
 from course_lib.planners import Objective
 from course_lib.safety import Shield, ShieldedAgent, SimulatorSource, grid_candidates
 from course_lib_study import StudyConfig, StudyModel, make_config
+from course_lib_study.agents import HeldRandomAgent
 from course_lib_study.wrappers import NearestReading
 
 PM = "course_lib/PointMass-v0"
@@ -146,7 +147,7 @@ def test_random_hold_keeps_each_action_for_hold_decisions():
     from gymnasium.spaces import Box
 
     space = Box(-1.0, 1.0, (2,))
-    agent = RandomAgent(space, hold=3)
+    agent = HeldRandomAgent(space, hold=3)
     agent.reset(seed=5)
     acts = np.array([agent.act(None) for _ in range(7)])
     assert np.array_equal(acts[0], acts[2]) and not np.array_equal(acts[2], acts[3])
