@@ -114,6 +114,20 @@ def _runs(actions):
     return np.diff(np.concatenate([[0], change, [len(actions)]]))
 
 
+class _HeldRandom(RandomAgent):
+    """Each random action held for 4 decisions, as the shield holds its safe ones."""
+
+    def reset(self, seed=None):
+        super().reset(seed)
+        self._t, self._action = 0, None
+
+    def act(self, obs):
+        if self._t % 4 == 0:
+            self._action = super().act(obs)
+        self._t += 1
+        return self._action
+
+
 def test_held_shielded_exploration_keeps_safe_actions_and_drops_unsafe_ones():
     env = _ringed()
     costs = {1: [], 4: []}
@@ -132,7 +146,7 @@ def test_held_shielded_exploration_keeps_safe_actions_and_drops_unsafe_ones():
             assert runs.max() <= 4 and (runs == 4).mean() > 0.5   # held up to 4 ...
             assert (runs < 4).sum() > 0                           # ... dropped when unsafe
         assert agent.shield.stats.decisions == runs.sum()         # one per action
-    base = [_play(env, RandomAgent(env.action_space, hold=4), s)[1]
+    base = [_play(env, _HeldRandom(env.action_space), s)[1]
             for s in range(30)]
     _clear_margin(np.array(base), np.array(costs[4]))
     # hold=1 is the unheld shield exactly: the same actions as Shield.act
