@@ -48,14 +48,7 @@ def run_policy(run_dir, iteration: int | None, seed: int):
 
     folder = RunFolder.open(run_dir)
     config = folder.config()
-    if iteration is None:
-        found = folder.latest_checkpoint()
-        if found is None:
-            raise FileNotFoundError(f"{folder.path}: no checkpoint yet (no fit has finished)")
-        iteration = found[0]
-    checkpoint = folder.checkpoint_path(iteration)
-    if not checkpoint.exists():
-        raise ValueError(f"--iteration: got {iteration}, but {checkpoint} does not exist")
+    iteration, checkpoint = folder.checkpoint(iteration)
     env = config.replace(action_repeat=1).make_env()  # the run's observations, every step
     agent = config.make_agent(config.load_model(checkpoint), env)
     agent.reset(seed)

@@ -234,14 +234,7 @@ def evaluate(run, episodes: int | None = None, iteration: int | None = None,
     """
     folder = RunFolder.open(run)
     config = folder.config(config_class)
-    found = folder.latest_checkpoint()
-    if found is None:
-        raise FileNotFoundError(f"{folder.path}: no checkpoint yet (no fit has finished)")
-    if iteration is None:
-        iteration = found[0]
-    if not folder.checkpoint_path(iteration).exists():
-        raise ValueError(f"iteration: got {iteration}, but {folder.checkpoint_path(iteration)} "
-                         "does not exist")
+    iteration, _ = folder.checkpoint(iteration)
     episodes = check_int("episodes", config.loop.eval_episodes if episodes is None
                          else episodes, 1)
 

@@ -249,6 +249,19 @@ class RunFolder:
         found = sorted(root.glob("iter_*.pt")) if root.exists() else []
         return (int(found[-1].stem[5:]), found[-1]) if found else None
 
+    def checkpoint(self, iteration: int | None = None) -> tuple[int, Path]:
+        """(iteration, path) of the model saved after ``iteration`` (None: the latest);
+        FileNotFoundError before the first fit, ValueError for an iteration not saved."""
+        found = self.latest_checkpoint()
+        if found is None:
+            raise FileNotFoundError(f"{self.path}: no checkpoint yet (no fit has finished)")
+        if iteration is None:
+            return found
+        path = self.checkpoint_path(iteration)
+        if not path.exists():
+            raise ValueError(f"iteration: got {iteration}, but {path} does not exist")
+        return iteration, path
+
     @property
     def figures(self) -> Path:
         return self.path / "figures"

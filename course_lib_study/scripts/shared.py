@@ -45,14 +45,7 @@ def open_run(run) -> tuple[RunFolder, StudyConfig]:
 def load_model(folder: RunFolder, config: StudyConfig, iteration: int | None = None):
     """The model a run saved after ``iteration`` (default: its latest checkpoint), and
     that iteration."""
-    if iteration is None:
-        latest = folder.latest_checkpoint()
-        if latest is None:
-            raise ValueError(f"run: {folder.path} has no checkpoint yet")
-        iteration = latest[0]
-    path = folder.checkpoint_path(iteration)
-    if not path.exists():
-        raise ValueError(f"--iteration: got {iteration}, but {path} does not exist")
+    iteration, path = folder.checkpoint(iteration)
     return config.load_model(path), iteration
 
 
