@@ -23,7 +23,7 @@ def check_int(name: str, value, minimum: int | None = 1, maximum: int | None = N
                or (maximum is not None and value > maximum)):
         ok = False
     if not ok:
-        raise ValueError(f"{name}: got {value!r}, expected an integer{_range(minimum, maximum)}")
+        raise ValueError(f"{name}: got {value!r}, expected an integer{_interval(minimum, maximum)}")
     return int(value)
 
 
@@ -56,6 +56,18 @@ def check_probability(name: str, value) -> float:
     return check_number(name, value, 0, 1)
 
 
+def check_ints(name: str, value, minimum: int = 0, expected: str | None = None) -> tuple:
+    """A non-empty sequence of integers, each >= ``minimum``, as a tuple; ``expected``
+    words the message (default: "a sequence of integers >= minimum")."""
+    ok = isinstance(value, (list, tuple)) and len(value) > 0 and all(
+        isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= minimum
+        for v in value)
+    if not ok:
+        what = expected or f"a non-empty sequence of integers >= {minimum}"
+        raise ValueError(f"{name}: got {value!r}, expected {what}")
+    return tuple(int(v) for v in value)
+
+
 def check_bool(name: str, value) -> bool:
     """True or False (not 0 / 1, not a string)."""
     if not isinstance(value, bool):
@@ -81,17 +93,7 @@ def check_optional(check, name: str, value, *args, **kwargs):
         raise ValueError(f"{err} or None") from None
 
 
-def _range(minimum, maximum) -> str:
-    if minimum is not None and maximum is not None:
-        return f" in [{minimum}, {maximum}]"
-    if minimum is not None:
-        return f" >= {minimum}"
-    if maximum is not None:
-        return f" <= {maximum}"
-    return ""
-
-
-def _interval(minimum, maximum, open_low, open_high) -> str:
+def _interval(minimum, maximum, open_low: bool = False, open_high: bool = False) -> str:
     if minimum is not None and maximum is not None:
         return f" in {'(' if open_low else '['}{minimum}, {maximum}{')' if open_high else ']'}"
     if minimum is not None:
@@ -101,5 +103,5 @@ def _interval(minimum, maximum, open_low, open_high) -> str:
     return ""
 
 
-__all__ = ["check_bool", "check_choice", "check_int", "check_number", "check_optional",
+__all__ = ["check_bool", "check_choice", "check_int", "check_ints", "check_number", "check_optional",
            "check_positive", "check_probability"]

@@ -19,6 +19,7 @@ from course_lib.validation import (
     check_bool,
     check_choice,
     check_int,
+    check_ints,
     check_number,
 )
 from course_lib_study.model import COST_INPUTS, StudyModel, StudyModelConfig
@@ -56,12 +57,9 @@ def feature_indices(option: str, value, obs_layout: dict | None) -> list[int] | 
 
 
 def _check_features(name: str, value) -> None:
-    if value is None or feature_names(value) is not None:
-        return
-    if not (isinstance(value, (list, tuple)) and value and all(
-            isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in value)):
-        raise ValueError(f"{name}: got {value!r}, expected None, state indices or names of "
-                         "the env's observation parts (\"goal_lidar,gyro\")")
+    if value is not None and feature_names(value) is None:
+        check_ints(name, value, 0, "None, state indices or names of the env's observation "
+                   "parts (\"goal_lidar,gyro\")")
 
 
 @dataclass

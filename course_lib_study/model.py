@@ -18,7 +18,7 @@ from torch import nn
 
 from course_lib.models import DynamicsModel, ModelConfig
 from course_lib.protocols import Prediction
-from course_lib.validation import check_bool, check_choice, check_int, check_number
+from course_lib.validation import check_bool, check_choice, check_int, check_ints, check_number
 
 COST_INPUTS = ("state_action", "next_state", "state_features")
 
@@ -62,12 +62,8 @@ class StudyModelConfig(ModelConfig):
         check_int("onpolicy_repeat", self.onpolicy_repeat, 1)
         check_choice("cost_input", self.cost_input, COST_INPUTS)
         if self.cost_features is not None:
-            feats = self.cost_features
-            if isinstance(feats, (int, str)) or not len(feats) or not all(
-                    isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in feats):
-                raise ValueError(f"cost_features: got {feats!r}, expected None or a non-empty "
-                                 "sequence of state indices >= 0")
-            self.cost_features = tuple(int(i) for i in feats)
+            self.cost_features = check_ints("cost_features", self.cost_features, 0, "None or "
+                                            "a non-empty sequence of state indices >= 0")
             if self.cost_input == "state_action":
                 raise ValueError("cost_features: only used with cost_input='next_state' or "
                                  "'state_features'; got cost_input='state_action'")

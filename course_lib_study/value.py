@@ -30,7 +30,7 @@ from torch import nn
 
 from course_lib.models.network import DynamicsNet
 from course_lib.models.scaler import Standardizer
-from course_lib.validation import check_positive
+from course_lib.validation import check_number, check_positive
 
 
 def discounted_to_go(values: np.ndarray, episodes: np.ndarray, discount: float,
@@ -74,9 +74,7 @@ class ValueFunction(nn.Module):
                  seed: int = 0, features=None):
         super().__init__()
         check_positive("state_dim", state_dim, integer=True)
-        if isinstance(discount, bool) or not isinstance(discount, (int, float)) or \
-                not 0.0 < discount < 1.0:
-            raise ValueError(f"value_discount: got {discount!r}, expected a number in (0, 1)")
+        check_number("value_discount", discount, 0, 1, open_low=True, open_high=True)
         self.state_dim, self.discount, self.seed = int(state_dim), float(discount), int(seed)
         self.hidden_sizes = tuple(int(h) for h in hidden_sizes)
         if features is not None:

@@ -12,6 +12,7 @@ from course_lib.validation import (
     check_bool,
     check_choice,
     check_int,
+    check_ints,
     check_number,
     check_optional,
     check_positive,
@@ -64,8 +65,17 @@ def test_booleans_are_never_numbers(check, args, value):
      r"^mode: got 'fast', expected one of \('ci', 'grade'\)$"),
     (lambda: check_optional(check_int, "max_steps", 0),
      r"^max_steps: got 0, expected an integer >= 1 or None$"),
+    (lambda: check_ints("sizes", (64, True), 1),
+     r"^sizes: got \(64, True\), expected a non-empty sequence of integers >= 1$"),
+    (lambda: check_ints("sizes", (), 1), r"^sizes: got \(\), expected a non-empty"),
+    (lambda: check_ints("sizes", 64, 1, "a tuple of widths"),
+     r"^sizes: got 64, expected a tuple of widths$"),
 ])
 def test_rejections_name_the_parameter_the_value_and_what_was_expected(call, message):
     with pytest.raises(ValueError, match=message) as err:
         call()
     assert "\n" not in str(err.value)
+
+
+def test_a_sequence_of_integers_comes_back_as_a_tuple():
+    assert check_ints("sizes", [64, np.int64(32)], 1) == (64, 32)

@@ -19,6 +19,7 @@ from course_lib.validation import (
     check_bool,
     check_choice,
     check_int,
+    check_ints,
     check_number,
     check_optional,
     check_positive,
@@ -78,12 +79,8 @@ class ModelConfig:
     device: str = "auto"
 
     def __post_init__(self) -> None:
-        sizes = self.hidden_sizes
-        if isinstance(sizes, (int, str)) or not sizes or not all(
-                isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in sizes):
-            raise ValueError(f"hidden_sizes: got {sizes!r}, expected a sequence of positive "
-                             "integers such as (500, 500, 500)")
-        self.hidden_sizes = tuple(int(h) for h in sizes)
+        self.hidden_sizes = check_ints("hidden_sizes", self.hidden_sizes, 1, "a sequence of "
+                                       "positive integers such as (500, 500, 500)")
         for name, choices in (("activation", ACTIVATIONS), ("init", INITS), ("loss", LOSSES),
                               ("optimizer", OPTIMIZERS), ("cost_head", COST_HEADS),
                               ("test_split", TEST_SPLITS)):

@@ -45,7 +45,7 @@ import math
 
 import torch
 
-from course_lib.validation import check_number, check_positive
+from course_lib.validation import check_bool, check_choice, check_int, check_number, check_positive
 from course_lib_study.lidar.decode import (
     DECODES,
     Reckoner,
@@ -74,17 +74,12 @@ class LidarCost(Reckoner):
                  memory: int = 0, refute_tol: float = 0.02, refute_slack: float = 0.05,
                  graded: bool = False):
         super().__init__(obs_layout, dt, substeps, max_dist, heading)
-        if not isinstance(graded, bool):
-            raise ValueError(f"graded: got {graded!r}, expected True or False")
-        self.graded, self.core = graded, float(hazard_radius)
+        self.graded, self.core = check_bool("graded", graded), float(hazard_radius)
         check_positive("hazard_radius", hazard_radius)
         check_number("margin", margin, 0)
-        if mode not in MODES:
-            raise ValueError(f"mode: got {mode!r}, expected one of {MODES}")
-        if decode not in DECODES:
-            raise ValueError(f"decode: got {decode!r}, expected one of {DECODES}")
-        if isinstance(memory, bool) or not isinstance(memory, int) or memory < 0:
-            raise ValueError(f"memory: got {memory!r}, expected an integer >= 0")
+        check_choice("mode", mode, MODES)
+        check_choice("decode", decode, DECODES)
+        check_int("memory", memory, 0)
         if memory and decode == "peaks":
             raise ValueError("memory: refutes the points of a cover; got decode='peaks', "
                              "expected decode 'interval' or 'cover' with memory > 0")

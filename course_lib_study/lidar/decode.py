@@ -47,7 +47,7 @@ import math
 
 import torch
 
-from course_lib.validation import check_number, check_positive
+from course_lib.validation import check_int, check_number, check_positive
 
 DECODES = ("peaks", "interval", "cover")
 HEADINGS = ("gyro", "magnetometer")
@@ -219,8 +219,7 @@ class Reckoner:
                              f"with a {self.lidar_label} lidar, a velocimeter and a {need}")
         check_positive("dt", dt)
         check_positive("max_dist", max_dist)
-        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-            raise ValueError(f"substeps: got {substeps!r}, expected an integer >= 1")
+        check_int("substeps", substeps, 1)
         self.lidar = obs_layout[self.lidar_name]
         vel = obs_layout["velocimeter"]
         self.vel = slice(vel.start, vel.start + 2)      # body-frame x and y

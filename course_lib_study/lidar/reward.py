@@ -17,7 +17,7 @@ import math
 import numpy as np
 import torch
 
-from course_lib.validation import check_number, check_positive
+from course_lib.validation import check_bool, check_number, check_positive
 from course_lib_study.lidar.cost import LidarCost
 from course_lib_study.lidar.decode import DECODES, Reckoner, decode_lidar, decoded
 
@@ -108,8 +108,7 @@ class LidarReward(Reckoner):
         check_positive("hazard_radius", hazard_radius)
         check_number("route_penalty", route_penalty, 0)
         check_positive("cell", cell)
-        if not isinstance(route, bool):
-            raise ValueError(f"route: got {route!r}, expected True or False")
+        check_bool("route", route)
         if route and "hazards_lidar" not in obs_layout:
             raise ValueError("obs_layout: route=True needs a hazard lidar")
         if decode not in DECODES:
