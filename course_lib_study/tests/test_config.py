@@ -199,3 +199,23 @@ def test_overrides_win_over_the_preset_and_the_ci_caps():
         80, 12, 0.1)
     with pytest.raises(ValueError, match="preset: got 'better'"):
         make_config("better")
+
+
+def test_a_study_config_without_levers_runs_exactly_as_the_core(tmp_path):
+    """The extension points change nothing by themselves: with every lever off, the
+    study's env, model, fit, planner and agents give the core's run to the last bit."""
+    import torch
+
+    from course_lib.mpc import make_config as core_config
+    from course_lib.mpc import train
+
+    settings = dict(mode="ci", env_id="course_lib/PointMass-v0", planner="cem", verbose=False,
+                    threads=1)
+    core = train(core_config("fast", **settings), out=tmp_path / "core").rows
+    study = train(make_config("fast", **settings), out=tmp_path / "study").rows
+    keys = ("phase", "ep_return", "ep_cost", "goals", "train_loss", "val_loss")
+    assert [[r[k] for k in keys] for r in study] == [[r[k] for k in keys] for r in core]
+    weights = [torch.load(RunFolder(tmp_path / name).checkpoint()[1])["state_dict"]
+               for name in ("core", "study")]
+    assert weights[0].keys() == weights[1].keys()
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
