@@ -23,9 +23,7 @@ def as_study_config(config) -> StudyConfig:
     if isinstance(config, StudyConfig):
         return config
     data = config.to_dict() if isinstance(config, RunConfig) else dict(config)
-    if data.get("kind") == RunConfig.KIND:  # a core run: the study with no lever set
-        data.pop("kind")
-    return StudyConfig.from_dict(data)
+    return StudyConfig.from_dict(data)  # a core run reads as the study with no lever set
 
 
 def run_config(run) -> StudyConfig:
