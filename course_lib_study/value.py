@@ -213,13 +213,20 @@ def with_terminal(value, config, reward_fn=None, cost_fn=None):
         raise ValueError(f"value: got {type(value).__name__}, expected a callable (states "
                          "[..., S] -> (V_r, V_c)), e.g. a ValueFunction")
     s, gamma = config.study, config.plan.discount
+    last: dict = {}  # the planner asks for the reward, then the cost, of one rollout
+
+    def terminal(states):
+        """(V_r, V_c) at the plans' last predicted states, once per rollout."""
+        if last.get("states") is not states:
+            last["states"], last["values"] = states, value(states[..., -1, :])
+        return last["values"]
 
     def reward(start, states, rewards):
         if reward_fn is not None:
             rewards = reward_fn(start, states, rewards)
         if s.value_weight <= 0:
             return rewards
-        v_r, _ = value(states[..., -1, :])
+        v_r, _ = terminal(states)
         out = rewards.clone()
         out[..., -1] += s.value_weight * gamma * v_r
         return out
@@ -229,7 +236,7 @@ def with_terminal(value, config, reward_fn=None, cost_fn=None):
             costs = cost_fn(start, states, costs)
         if s.cost_to_go_weight <= 0:
             return costs
-        _, v_c = value(states[..., -1, :])
+        _, v_c = terminal(states)
         out = costs.clone()
         out[..., -1] = out[..., -1].clamp(min=0.0) + s.cost_to_go_weight * v_c.clamp(min=0.0)
         return out

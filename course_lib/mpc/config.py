@@ -210,7 +210,7 @@ class RunConfig:
         if kind is not None and kind not in cls.READS:
             raise ValueError(f"config: made by {kind!r}, not {cls.KIND!r}; run it with "
                              f"python -m {kind} (its own config class)")
-        flat = migrate_flat(data, cls.LEGACY)
+        flat = migrate_flat(data, cls.LEGACY, tuple(cls.GROUPS))
         unknown = sorted(set(flat) - set(cls.flat_names()) - set(cls.GROUPS))
         if unknown:
             raise ValueError(f"config: unknown keys {unknown}; expected settings of "
@@ -283,7 +283,7 @@ def _plain(value):
     return value
 
 
-def migrate_flat(data: dict, legacy: dict) -> dict:
+def migrate_flat(data: dict, legacy: dict, groups: tuple) -> dict:
     """Flat settings of any form: groups given as dicts are opened up, ``model_extra``
     joins the model's settings, and `legacy` settings at their "off" value are dropped."""
     flat = {}
@@ -292,7 +292,7 @@ def migrate_flat(data: dict, legacy: dict) -> dict:
             if not isinstance(value, dict):
                 raise ValueError(f"model_extra: got {value!r}, expected a dict")
             flat.setdefault("model", {}).update(value)
-        elif name in ("loop", "plan", "model") and isinstance(value, dict):
+        elif name in groups and isinstance(value, dict):
             flat.setdefault(name, {}).update(value)
         elif name in legacy:
             owner, off = legacy[name]

@@ -136,6 +136,21 @@ def test_the_planner_adds_the_weighted_terminal_values():
         _terminal(3, value_weight=1.0)
 
 
+def test_the_terminal_value_is_read_once_per_rollout():
+    calls = []
+
+    def value(s):
+        calls.append(s.shape)
+        return s[..., 0], s[..., 0]
+
+    reward, cost = _terminal(value, value_weight=1.0, cost_to_go_weight=1.0)
+    rewards, states = torch.zeros(1, 2, 3), torch.zeros(1, 2, 4, 1)
+    reward(None, states, rewards), cost(None, states, rewards)
+    assert len(calls) == 1                        # the reward and the cost share it
+    reward(None, states.clone(), rewards)
+    assert len(calls) == 2                        # a new rollout reads it again
+
+
 class Corridor:
     """x on a line; the action moves it by a (|a| <= 1). Reward -1 per step while the car
     is between 0.5 and 3.5 (a detour that costs reward now), 0 elsewhere. A planner that
