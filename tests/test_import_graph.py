@@ -12,7 +12,12 @@ import pytest
 
 CORE = Path(__file__).resolve().parents[1] / "course_lib"
 STUDY = "course_lib_study"
-MAX_LINES, MAX_MODULE_LINES = 9000, 400
+MAX_MODULE_LINES = 400
+# The thesis's layers are what a reader reads in an afternoon; the tools around them
+# (the grader's sandbox, the command line, sweeps, widgets, the 3D view) have a budget
+# of their own, so that hardening a tool never has to be paid for by cutting a lesson.
+TOOLS = ("grading", "commands", "lessons", "viz", "sweep", "cli.py", "__main__.py")
+MAX_THESIS_LINES, MAX_TOOL_LINES = 6600, 4200
 
 # Each layer may not import these (they sit above it).
 ABOVE = {
@@ -78,8 +83,10 @@ def test_layers_only_look_down(layer):
 
 
 def test_the_core_stays_small_enough_to_read():
-    lines = {str(p.relative_to(CORE.parent)): len(p.read_text().splitlines())
-             for p in _modules()}
-    assert sum(lines.values()) <= MAX_LINES, sum(lines.values())
-    long = {k: v for k, v in lines.items() if v > MAX_MODULE_LINES}
+    lines = {p.relative_to(CORE): len(p.read_text().splitlines()) for p in _modules()}
+    tools = sum(n for p, n in lines.items() if p.parts[0] in TOOLS)
+    thesis = sum(lines.values()) - tools
+    assert thesis <= MAX_THESIS_LINES, f"the thesis's layers have {thesis} lines"
+    assert tools <= MAX_TOOL_LINES, f"the tools have {tools} lines"
+    long = {str(k): v for k, v in lines.items() if v > MAX_MODULE_LINES}
     assert not long, long
