@@ -18,7 +18,7 @@ fi
 cmd=${1:-test}
 shift || true
 case "$cmd" in
-  lab)  exec "$VENV/bin/jupyter" lab notebooks/ "$@" ;;
+  lab)  exec "$VENV/bin/python" course_lib/lessons/lab.py "$@" ;;  # adds --allow-root as root
   test) exec "$VENV/bin/python" -m pytest "$@" ;;
   demo) exec "$VENV/bin/python" -m course_lib demo "$@" ;;
   *) echo "usage: ./course.sh {lab|test|demo} [args]" >&2; exit 2 ;;

@@ -5,7 +5,8 @@
 * ``batch``: the same sizes, run head-less (papermill, nbconvert): every widget runs its
   function once with its defaults and nothing waits for a browser. (Headless notebook
   clients can hang on live widgets, a known nbclient limitation.)
-* ``ci``: tiny budgets so every notebook runs in seconds under test; widgets run once.
+* ``ci``: tiny budgets so every notebook runs in seconds under test; widgets stay live, so
+  a browser test can move them (a head-less client only renders their first output).
 * ``grade``: the graders' fixed sizes; never inherits a notebook's budget.
 """
 

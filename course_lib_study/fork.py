@@ -13,6 +13,7 @@ import os
 import shutil
 from pathlib import Path
 
+from course_lib.models.checkpoint import checksum_path
 from course_lib.mpc.loop import Session, folder_buffer
 from course_lib.mpc.runfolder import RunFolder, atomic_write_json
 from course_lib.validation import check_bool
@@ -97,6 +98,9 @@ def fork(source, out, iteration: int | None = None, *, refit: bool = False,
     (folder.path / "curves").mkdir(exist_ok=True)
     for it in range(1, iteration + 1):
         shutil.copy2(src.checkpoint_path(it), folder.checkpoint_path(it))
+        if os.path.exists(checksum_path(src.checkpoint_path(it))):
+            shutil.copy2(checksum_path(src.checkpoint_path(it)),
+                         checksum_path(folder.checkpoint_path(it)))
         for name in (f"fit_{it:03d}.json", f"value_{it:03d}.json"):
             if (src.path / "curves" / name).exists() and not (refit and it == iteration):
                 shutil.copy2(src.path / "curves" / name, folder.path / "curves" / name)
@@ -117,6 +121,7 @@ def fork(source, out, iteration: int | None = None, *, refit: bool = False,
                 model.save(folder.checkpoint_path(iteration))
                 atomic_write_json(folder.path / "curves" / f"value_{iteration:03d}.json",
                                   scores)
+    Session(folder, new, None)  # reads and checks every copied file before the fork exists
     folder.write_progress(folder.rows())
     atomic_write_json(folder.path / "fork.json",
                       {"source": str(src.path), "iteration": iteration,

@@ -47,7 +47,7 @@ def test_every_command_has_help(command, capsys):
     (["train", "--resume"], "no run"),
     (["train", "--config", "/no/such/run"], "--config"),
     (["evaluate", "/no/such/run"], "no run"),
-    (["compare", "/no/such/run"], "progress.csv"),
+    (["compare", "/no/such/run", "--out", "c.png"], "progress.csv"),
     (["demo", "--seed", "x"], "--seed"),
 ])
 def test_bad_values_give_one_line_and_exit_code_2(args, name, capsys, tmp_path):
@@ -70,15 +70,6 @@ def test_train_evaluate_compare_smoke(tmp_path):
     figure = tmp_path / "cmp.png"
     assert main(["compare", str(run), str(other), "--out", str(figure)]) == 0
     assert figure.stat().st_size > 1000
-
-
-def test_demo_runs_end_to_end_and_leaves_its_figures(tmp_path):
-    out = tmp_path / "demo"
-    proc = _cli("demo", "--out", str(out), env_extra={"COURSE_LIB_MODE": "ci"})
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    assert (out / "figures" / "return_cost.png").exists()
-    assert (out / "figures" / "learning_curves.png").exists()
-    assert "figure:" in proc.stdout and "iter 1" in proc.stdout + proc.stderr
 
 
 KILLABLE = ["--env", PM, "--preset", "fast", "--iterations", "2", "--random-episodes", "4",

@@ -15,7 +15,7 @@ def test_modes(monkeypatch):
         modes.mode()
 
 
-@pytest.mark.parametrize("mode", ["batch", "ci", "grade"])
+@pytest.mark.parametrize("mode", ["batch", "grade"])
 def test_headless_modes_run_a_widget_once_with_its_defaults(mode):
     calls = []
     handle = interactive_plot(lambda k: calls.append(k), mode=mode, k=IntSlider(7, 1, 10))

@@ -278,3 +278,59 @@ def test_render_gives_an_image_or_names_mujoco_gl():
         # at render time, or (MuJoCo 4) already at import: either way the error names
         # the variable and the package that provides the backend
         assert "MUJOCO_GL" in out.stderr and "libosmesa6" in out.stderr, out.stderr[-2000:]
+
+
+@pytest.mark.parametrize("turn", [0.05, -0.05])
+def test_point_sensors_read_at_the_state_reached(turn):
+    # A small constant turn: the z velocity servo (kv 1 at gear 0.3 on a 5 g sphere) is too
+    # stiff for Euler at 2 ms, so the hinge velocity flips sign every physics step while the
+    # yaw creeps the commanded way. Safety Gym reads the sensors after a final forward pass,
+    # at the state reached: after 10 physics steps that is the phase against the command
+    # (gyro z about -0.476 and accelerometer y about -12.66 for +0.05). Sensors read straight
+    # after mj_step lag one physics step and show the other phase, with both signs flipped.
+    env = course_lib.make("course_lib/SafePointGoal0-v0")
+    env.reset(seed=0)
+    yaw0, layout = env.robot_yaw, env.obs_layout
+    for _ in range(50):
+        obs = env.step([0.0, turn])[0]
+        gyro_z, acc_y = obs[layout["gyro"]][2], obs[layout["accelerometer"]][1]
+        assert gyro_z == pytest.approx(env.data.qvel[2], abs=1e-12)  # the state reached
+    sign = math.copysign(1.0, turn)
+    assert gyro_z == pytest.approx(-sign * 0.476, rel=0.05)
+    assert acc_y == pytest.approx(-sign * 12.66, rel=0.05)
+    assert 0 < sign * (env.robot_yaw - yaw0) < 0.01  # the pose hardly turns
+
+
+def test_point_gyro_follows_a_large_turn_command():
+    env = course_lib.make("course_lib/SafePointGoal0-v0")
+    env.reset(seed=0)
+    for _ in range(50):
+        obs = env.step([0.0, -1.0])[0]
+    assert obs[env.obs_layout["gyro"]][2] == pytest.approx(-3.0, rel=0.05)  # servo tracks
+
+
+def test_render_failure_raises_the_same_error_every_time():
+    # Without an OpenGL backend a second try at a GL context used to abort the process.
+    import os
+    import subprocess
+    import sys
+    code = ("import course_lib\n"
+            "msgs = []\n"
+            "e = course_lib.make('course_lib/SafePointGoal0-v0', render_mode='rgb_array',"
+            " render_size=(60, 80))\n"
+            "e.reset(seed=0)\n"
+            "for again in (e, e, course_lib.make('course_lib/SafeCarGoal0-v0',"
+            " render_mode='rgb_array', render_size=(60, 80))):\n"
+            "    again.reset(seed=0)\n"
+            "    try:\n"
+            "        msgs.append(str(again.render().shape))\n"
+            "    except RuntimeError as err:\n"
+            "        msgs.append(str(err))\n"
+            "print(len(set(msgs)), msgs[0][:100])\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM",
+                                                            "DISPLAY")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.startswith("1 "), out.stdout  # the same result each time
+    assert "(60, 80, 3)" in out.stdout or "MUJOCO_GL" in out.stdout

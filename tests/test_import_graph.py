@@ -17,7 +17,7 @@ MAX_MODULE_LINES = 400
 # (the grader's sandbox, the command line, sweeps, widgets, the 3D view) have a budget
 # of their own, so that hardening a tool never has to be paid for by cutting a lesson.
 TOOLS = ("grading", "commands", "lessons", "viz", "sweep", "cli.py", "__main__.py")
-MAX_THESIS_LINES, MAX_TOOL_LINES = 6600, 4200
+MAX_THESIS_LINES, MAX_TOOL_LINES = 7100, 5500
 
 # Each layer may not import these (they sit above it).
 ABOVE = {

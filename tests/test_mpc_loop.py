@@ -18,6 +18,7 @@ from course_lib.mpc import (
     COLUMNS,
     ActionRepeat,
     RandomAgent,
+    RunConfig,
     RunFolder,
     evaluate,
     make_config,
@@ -179,3 +180,46 @@ def test_a_run_folder_in_use_is_refused_and_a_stale_lock_taken_over(tmp_path):
     with run_lock(tmp_path):
         assert (tmp_path / ".lock").read_text() == str(os.getpid())
     assert not (tmp_path / ".lock").exists()
+
+
+def test_a_run_that_cannot_start_leaves_no_folder_and_a_failed_resume_changes_nothing(tmp_path):
+    from course_lib.models import CheckpointError
+
+    with pytest.raises(ValueError, match="env_kwargs"):
+        train(_tiny(env_kwargs={"nosuch": 1}), out=tmp_path / "bad")
+    assert not (tmp_path / "bad").exists()
+    run = tmp_path / "run"
+    train(_tiny(iterations=1), out=run)
+    config = (run / "config.json").read_bytes()
+    ckpt = run / "checkpoints" / "iter_001.pt"
+    ckpt.write_bytes(ckpt.read_bytes()[:-10])
+    with pytest.raises(CheckpointError, match="SHA-256"):
+        train(out=run, resume=True, iterations=2, verbose=True)
+    assert (run / "config.json").read_bytes() == config
+    assert not (run / "episodes" / "iter_002").exists()
+
+
+class _OneByOne(RunConfig):
+    """The default random agent, named again: that turns off the batched random phase."""
+
+    def random_agent(self, env):
+        return RunConfig.random_agent(self, env)
+
+
+def test_the_batched_random_phase_gives_the_rows_and_data_of_one_env_at_a_time(tmp_path):
+    settings = dict(mode="ci", env_id="course_lib/SafePointGoal1-v0", verbose=False,
+                    iterations=1, random_episodes=3, eval_episodes=1,
+                    max_episode_steps=60, action_repeat=2, epochs=1)
+    batched = make_config("fast", **settings)
+    one = _OneByOne.from_dict(batched.to_dict())
+    keys = ("episode", "env_steps", "ep_return", "ep_cost", "goals", "ep_steps", "decisions")
+    rows = {}
+    for name, config in (("batched", batched), ("one", one)):
+        train(config, out=tmp_path / name)
+        rows[name] = [{k: r[k] for k in keys} for r in read_progress(tmp_path / name)]
+    assert rows["batched"] == rows["one"]
+    for i in range(3):
+        (_, a), (_, b) = (RunFolder(tmp_path / name).load_episode(1, "random", i)
+                          for name in ("batched", "one"))
+        for key in ("states", "actions", "rewards", "costs"):
+            np.testing.assert_array_equal(a[key], b[key])

@@ -1,7 +1,8 @@
 """The notebooks: committed clean, built to the course's pattern, and run top to bottom.
 
 Each notebook runs under papermill in its own process with ``COURSE_LIB_MODE=ci`` (tiny
-budgets, widgets called once with their defaults, no live 3D server), with ``SEED`` injected
+budgets, no live 3D server), in a temporary working directory (what a notebook writes into
+its ``runs/`` folder lands there), with ``SEED`` injected
 as a papermill parameter so the parameters cell is exercised too, and ``MPLBACKEND=Agg``.
 Every notebook starts with ``%matplotlib inline``, which is just as headless but renders each
 displayed figure to PNG, so a figure that cannot be drawn fails here (with Agg alone IPython
@@ -93,7 +94,7 @@ def _run(name: str, out: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "COURSE_LIB_MODE": "ci", "MPLBACKEND": "Agg", "OMP_NUM_THREADS": "1",
            "MKL_NUM_THREADS": "1", "COURSE_LIB_VIEW": "static", "PYTHONPATH": str(ROOT)}
     cmd = [sys.executable, "-m", "papermill", str(NOTEBOOK_DIR / name), str(out),
-           "-p", "SEED", "1", "-k", "python3", "--cwd", str(NOTEBOOK_DIR),
+           "-p", "SEED", "1", "-k", "python3", "--cwd", str(out.parent),
            "--no-progress-bar", "--execution-timeout", str(PER_CELL_S), "--log-level", "WARNING"]
     return subprocess.run(cmd, env=env, capture_output=True, text=True,
                           timeout=PER_NOTEBOOK_S, cwd=ROOT)
@@ -118,15 +119,47 @@ def test_runs_top_to_bottom_in_ci_mode(name, tmp_path):
 
 
 # ----------------------------------------------------------------------------- widgets
-def test_widgets_in_ci_mode_call_once_with_defaults_and_build_nothing():
+@pytest.mark.parametrize("mode", ["batch", "grade"])
+def test_widgets_head_less_call_once_with_defaults_and_build_nothing(mode):
     from course_lib.lessons.widgets import Choice, IntSlider, LogSlider, interactive_plot
 
     calls = []
     handle = interactive_plot(lambda h, k, rule, fixed: calls.append((h, k, rule, fixed)),
-                              mode="ci", h=IntSlider(5, 1, 20), k=LogSlider(100, 10, 1000, integer=True),
+                              mode=mode, h=IntSlider(5, 1, 20), k=LogSlider(100, 10, 1000, integer=True),
                               rule=Choice("penalty", ["penalty", "lowest_cost"]), fixed=3)
     assert calls == [(5, 100, "penalty", 3)]
     assert handle.widget is None and handle.calls == 1
+
+
+def test_widgets_in_ci_mode_are_live_for_a_browser_test():
+    from course_lib.lessons.widgets import IntSlider, interactive_plot
+
+    seen = []
+    handle = interactive_plot(lambda a: seen.append(a), mode="ci", a=IntSlider(2, 0, 9))
+    handle.widget.children[0].children[0].value = 4
+    assert seen == [2, 4]
+
+
+def test_a_run_button_is_disabled_while_working_and_drops_a_click_that_changes_nothing():
+    from course_lib.lessons.widgets import IntSlider, interactive_plot
+
+    states, made = [], []
+
+    def work(h):
+        button = made[0].widget.children[0].children[1] if made else None
+        states.append((h, button and button.disabled, button and button.description))
+
+    handle = interactive_plot(work, manual=True, mode="interactive", h=IntSlider(5, 1, 9))
+    made.append(handle)
+    slider, button = handle.widget.children[0].children
+    assert states == [(5, None, None)] and not button.disabled
+    button.click()                       # the same settings: the figure shown is already this
+    assert handle.calls == 1
+    slider.value = 7
+    assert handle.calls == 1             # manual: moving a knob does not run
+    button.click()
+    assert handle.calls == 2 and states[-1] == (7, True, "working...")
+    assert not button.disabled and button.description == "Run"
 
 
 def test_widgets_in_interactive_mode_redraw_when_a_control_moves():
@@ -161,3 +194,120 @@ def test_by_mode_prefers_an_explicit_value(monkeypatch):
     assert lessons.by_mode(1, 100) == 1 and lessons.by_mode(1, 100, value=7) == 7
     monkeypatch.setenv("COURSE_LIB_MODE", "interactive")
     assert lessons.by_mode(1, 100) == 100
+
+
+# ----------------------------------------------------------------------------- lesson helpers
+def test_text_progress_leaves_one_finished_line_and_hides_nested_bars(capsys):
+    from course_lib.lessons import text_progress
+
+    text_progress()
+    try:
+        from tqdm.auto import tqdm
+
+        for _ in tqdm(range(3), desc="outer step"):
+            for _ in tqdm(range(2), desc="inner step"):
+                pass
+    finally:
+        text_progress(False)
+    out = capsys.readouterr().out
+    assert "outer step: 100%" in out and "3/3" in out
+    assert "inner step" not in out
+    from tqdm.auto import tqdm as restored
+    assert restored.__module__.startswith("tqdm")
+
+
+def test_runs_folder_is_beside_the_notebook_and_out_of_git(tmp_path, monkeypatch):
+    from course_lib import lessons
+
+    monkeypatch.chdir(tmp_path)
+    folder = lessons.runs_folder("08")
+    assert folder.is_dir() and folder.resolve() == (tmp_path / "runs" / "08").resolve()
+    assert (tmp_path / "runs" / ".gitignore").read_text().strip().endswith("*")
+
+
+def test_cached_run_trains_once_and_then_reads_the_run_back(tmp_path):
+    from course_lib.lessons.car import cached_run
+    from course_lib.mpc import make_config
+
+    config = make_config("fast", mode="ci", env_id="course_lib/PointMass-v0", iterations=1,
+                         random_episodes=2, eval_episodes=1, progress=False, verbose=False)
+    first = cached_run(config, tmp_path, "pm")
+    stamp = (first.folder / "progress.csv").stat().st_mtime_ns
+    again = cached_run(config.replace(progress=True), tmp_path, "pm")  # progress: same run
+    assert again.folder == first.folder and again.summary == first.summary
+    assert (again.folder / "progress.csv").stat().st_mtime_ns == stamp, "trained again"
+    other = cached_run(config.replace(seed=1), tmp_path, "pm")
+    assert other.folder != first.folder
+
+
+def test_model_cache_trains_once_per_learning_rate_and_seed(tmp_path):
+    import torch
+
+    from course_lib.envs.point_mass import PointMassEnv
+    from course_lib.lessons.car import ModelCache
+    from course_lib.models import ModelConfig, collect_random
+
+    data = collect_random(PointMassEnv(), 300, seed=0, progress=False)
+    config = ModelConfig(hidden_sizes=(16,), epochs=2, device="cpu")
+    cache = ModelCache(data, 4, 2, config, tmp_path / "models")
+    model, curve, source = cache.get(1e-3, seed=0, progress=False)
+    assert source == "trained" and len(curve["test_loss"]) == 2
+    assert cache.get(1e-3, seed=0)[2] == "memory"
+    fresh = ModelCache(data, 4, 2, config, tmp_path / "models")   # a restarted kernel
+    again, _, source = fresh.get(1e-3, seed=0)
+    assert source == "disk" and fresh.trained == 0
+    for a, b in zip(model.parameters(), again.parameters(), strict=True):
+        assert torch.equal(a, b)
+    assert fresh.get(1e-2, seed=0, progress=False)[2] == "trained"
+    assert fresh.get(1e-3, seed=1, progress=False)[2] == "trained" and fresh.trained == 2
+    other = collect_random(PointMassEnv(), 300, seed=1, progress=False)
+    assert ModelCache(other, 4, 2, config, tmp_path / "models").get(1e-3)[2] == "trained"
+    with pytest.raises(ValueError, match="lr"):
+        cache.get(0.0)
+
+
+def test_drive_plans_with_the_given_h_and_k_and_draws_the_path():
+    import course_lib
+    from course_lib.lessons.car import drive, plot_drive
+    from course_lib.models import DynamicsModel, ModelConfig
+
+    car = course_lib.make("course_lib/SafeCarGoal1-v0")
+    model = DynamicsModel(72, 2, ModelConfig(hidden_sizes=(16,), device="cpu", seed=0))
+    d = drive(car, model, horizon=3, samples=20, steps=12, seed=0)
+    assert d.path.shape == (13, 2) and d.rewards.shape == d.costs.shape == (12,)
+    assert d.plan_ms > 0
+    again = drive(car, model, horizon=3, samples=20, steps=12, seed=0)
+    assert (again.path == d.path).all(), "the same seed must drive the same path"
+    fig = plot_drive(d, "H=3, K=20")
+    assert len(fig.axes) >= 2 and "return" in fig.axes[1].get_title()
+
+
+def test_a_linked_recording_keeps_the_scene_in_a_file(tmp_path, monkeypatch):
+    import course_lib
+    from course_lib.viz import record_episode
+
+    monkeypatch.chdir(tmp_path)
+    rec = record_episode(course_lib.make("course_lib/SafeCarGoal1-v0"), "random", steps=30, seed=0)
+    out = rec.link(Path("runs") / "07" / "episode.html", height=300)
+    page = tmp_path / "runs" / "07" / "episode.html"
+    assert page.read_text(encoding="utf-8") == rec.html
+    assert 'src="runs/07/episode.html"' in out.data and "height:300px" in out.data
+    assert len(out.data) < 2_000 < rec.size_bytes      # a link, not the scene
+    with pytest.raises(ValueError, match="path"):
+        rec.link("episode.txt")
+
+
+def test_the_lab_launcher_adds_allow_root_for_root_and_saves_widget_state(tmp_path):
+    from course_lib.lessons.lab import install_settings, lab_command
+
+    as_root = lab_command(["--port=9999"], root=True)
+    assert as_root[-2:] == ["--port=9999", "--allow-root"] and "notebooks" in as_root[3]
+    assert "--allow-root" not in lab_command(["--port=9999"], root=False)
+    assert lab_command(["--allow-root"], root=True).count("--allow-root") == 1
+    path = install_settings(prefix=str(tmp_path))
+    saved = json.loads(path.read_text())
+    assert saved["@jupyter-widgets/jupyterlab-manager:plugin"]["saveState"] is True
+    assert path.parent.name == "overrides.d" and path.parents[1].name == "settings"
+    stamp = path.stat().st_mtime_ns
+    install_settings(prefix=str(tmp_path))
+    assert path.stat().st_mtime_ns == stamp, "rewritten although unchanged"

@@ -16,6 +16,8 @@ from typing import Any
 import gymnasium
 import numpy as np
 
+from course_lib.validation import check_int, check_optional
+
 
 class CMDPEnv(abc.ABC):
     """Base class of a CMDP with the 6-tuple step: subclasses set ``observation_space``
@@ -51,6 +53,12 @@ class CMDPEnv(abc.ABC):
         self.close()
 
 
+def check_seed(seed) -> int | None:
+    """The seed every env's ``reset`` takes: None or an integer >= 0 (numpy integers too,
+    not True); anything else is a one-line ValueError that names it."""
+    return check_optional(check_int, "seed", seed, 0)
+
+
 def check_action(action, shape: tuple[int, ...], low, high) -> np.ndarray:
     """The action as float64 of ``shape``, clipped to the bounds as Safety Gym does
     (ValueError for a wrong shape or a non-finite entry)."""
@@ -80,6 +88,7 @@ class GymnasiumAdapter(gymnasium.Env):
         self.render_mode = getattr(cmdp, "render_mode", None)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        seed = check_seed(seed)  # before Gymnasium's own check, which words it differently
         super().reset(seed=seed)
         return self.cmdp.reset(seed=seed, options=options)
 

@@ -30,7 +30,7 @@ import gymnasium
 import numpy as np
 
 from course_lib.cmdp import solvers
-from course_lib.cmdp.base import CMDPEnv
+from course_lib.cmdp.base import CMDPEnv, check_seed
 from course_lib.validation import check_int, check_number, check_positive, check_probability
 
 ACTION_NAMES = ("up", "right", "down", "left")
@@ -209,6 +209,7 @@ class GridCMDP(CMDPEnv):
     # ----------------------------------------------------------------- the env
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode: s_0 ~ start distribution, or ``options={"state": s}``."""
+        seed = check_seed(seed)
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         start = (options or {}).get("state")

@@ -10,6 +10,7 @@ resume after an interruption (or with a larger --steps to extend it).
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 
 def register(subparsers) -> None:
@@ -26,12 +27,32 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def check_out(out) -> None:
+    """Read and check what a TRPO run folder holds before anything is written to it: a new
+    folder must be empty; an existing run must be a TRPO run with readable files."""
+    from course_lib.mpc.runfolder import RunFolder, read_json, read_progress
+
+    out = Path(out)
+    if not (out / "config.json").exists():
+        RunFolder.fresh(out)
+        return
+    if read_json(out / "config.json").get("algorithm") != "trpo":
+        raise ValueError(f"--out: {out} holds a run that is not a TRPO baseline (its "
+                         "config.json has no \"algorithm\": \"trpo\"); choose another --out")
+    read_json(out / "config.json", ("total_steps", "n_steps", "seed"))
+    if (out / "progress.csv").exists():
+        read_progress(out)
+    if (out / "checkpoints" / "state.json").exists():
+        read_json(out / "checkpoints" / "state.json", ("env_steps", "wall_s"))
+
+
 def run(args) -> int:
     import course_lib
     from course_lib.baselines import TRPOConfig, train_trpo
     from course_lib.validation import check_choice
 
     check_choice("--env", args.env, course_lib.ENV_IDS)
+    check_out(args.out)
     config = TRPOConfig(env_id=args.env, total_steps=args.steps, seed=args.seed,
                         n_steps=args.n_steps, batch_size=min(128, args.n_steps))
     out = train_trpo(args.out, config, progress=not args.quiet)

@@ -44,13 +44,15 @@ def register(subparsers) -> None:
 def run_policy(run_dir, iteration: int | None, seed: int):
     """(env id, env, policy) of a trained run: its MPC agent over a checkpoint's model, each
     decision held for the run's action repeat, so the recording shows every env step."""
+    from course_lib.mpc.loop import run_env
     from course_lib.mpc.runfolder import RunFolder
 
     folder = RunFolder.open(run_dir)
     config = folder.config()
     iteration, checkpoint = folder.checkpoint(iteration)
-    env = config.replace(action_repeat=1).make_env()  # the run's observations, every step
-    agent = config.make_agent(config.load_model(checkpoint), env)
+    model = config.load_model(checkpoint)
+    env = run_env(config.replace(action_repeat=1))  # the run's observations, every step
+    agent = config.make_agent(model, env)
     agent.reset(seed)
     repeat, state = int(config.get("action_repeat")), {"t": 0, "action": None}
 
@@ -70,7 +72,7 @@ def run(args) -> int:
     from course_lib.viz.recording import record_episode
 
     out = Path(args.out)
-    if out.suffix.lower() not in (".html", ".htm"):
+    if out.suffix.lower() not in (".html", ".htm") or out.is_dir():
         raise ValueError(f"--out: got {args.out!r}, expected a file name ending in .html")
     if args.steps is not None:  # None: the whole episode
         check_int("--steps", args.steps)

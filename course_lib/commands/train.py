@@ -1,11 +1,10 @@
-"""Commands ``train``, ``evaluate``, ``compare`` and ``demo`` (thesis 3.3-3.5)::
+"""Commands ``train``, ``evaluate`` and ``compare`` (thesis 3.3-3.5)::
 
     python -m course_lib train --env course_lib/SafeCarGoal1-v0 --preset fast --planner rs \\
         --seed 0 --out runs/car-rs                      # any RunConfig value: --horizon 8 ...
     python -m course_lib train --out runs/car-rs --resume   # after Ctrl-C or a kill
     python -m course_lib evaluate runs/car-rs --episodes 10
-    python -m course_lib compare runs/car-rs runs/car-cem --out compare.png
-    python -m course_lib demo                           # point mass, about a minute
+    python -m course_lib compare runs/car-rs runs/car-cem --out compare.png   # --out required
 
 Every value is checked by `RunConfig`: a bad one ends in one line ``error: NAME: got ...,
 expected ...`` and exit code 2. A package that extends `RunConfig` gets the same commands
@@ -114,8 +113,7 @@ def _config_from_args(args, settings: Settings) -> tuple[RunConfig, dict]:
 
 def _saved_config(path, settings: Settings) -> RunConfig:
     """The RunConfig of a run's config.json (or of the run folder that holds one)."""
-    import json
-    from pathlib import Path
+    from course_lib.mpc.runfolder import read_json
 
     path = Path(path)
     if path.is_dir():
@@ -123,21 +121,30 @@ def _saved_config(path, settings: Settings) -> RunConfig:
     if not path.is_file():
         raise ValueError(f"--config: got {str(path)!r}, expected a run's config.json or "
                          "the run folder that holds one")
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"--config: {path} is not valid JSON ({err})") from None
+    data = read_json(path)
     try:
         return settings.config_class.from_dict(data)
     except ValueError as err:
         raise ValueError(f"--config: {path}: {err}") from None
 
 
-def _check_env(env_id: str) -> None:
+# Registered, but not for the learning loop: the grid's states and actions are discrete
+# (a tabular CMDP, solved exactly in the lessons); the loop plans continuous actions.
+DISCRETE = ("course_lib/Grid-v0",)
+
+
+def trainable_env_ids() -> list[str]:
     from course_lib.envs.registration import ENV_IDS
 
-    if env_id not in ENV_IDS:
-        raise ValueError(f"--env: got {env_id!r}, expected one of {list(ENV_IDS)}")
+    return [i for i in ENV_IDS if i not in DISCRETE]
+
+
+def _check_env(env_id: str) -> None:
+    if env_id in DISCRETE:
+        raise ValueError(f"--env: got {env_id!r}, a tabular CMDP with discrete actions, which "
+                         f"the loop cannot plan for; expected one of {trainable_env_ids()}")
+    if env_id not in trainable_env_ids():
+        raise ValueError(f"--env: got {env_id!r}, expected one of {trainable_env_ids()}")
 
 
 def quiet_overrides(args) -> dict:
@@ -188,51 +195,29 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_compare(args) -> int:
+    from matplotlib.backend_bases import FigureCanvasBase
+
     from course_lib.mpc.plots import plot_compare
 
+    out = Path(args.out)
+    kinds = sorted("." + k for k in FigureCanvasBase.get_supported_filetypes())
+    if out.suffix.lower() not in kinds or out.is_dir():
+        raise ValueError(f"--out: got {args.out!r}, expected a figure file name ending in one "
+                         f"of {kinds}")
     for run in args.runs:
         if not (Path(run) / "progress.csv").exists():
             raise FileNotFoundError(f"{run}: no progress.csv (is this a run folder?)")
     labels = args.labels.split(",") if args.labels else None
-    fig = plot_compare(args.runs, labels=labels)
-    out = Path(args.out)
+    fig = plot_compare(args.runs, labels=labels)  # reads and checks every run first
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")
+    try:
+        fig.savefig(tmp, dpi=110)
+        tmp.replace(out)
+    finally:
+        tmp.unlink(missing_ok=True)
     print(f"wrote {out}")
     return 0
-
-
-# The demo: the fast pipeline with point-mass settings that let one minute show learning:
-# an action held for 8 steps (a planning step of 0.8 s), so H = 6 looks 4.8 s ahead.
-DEMO_POINT_MASS = {"threads": 1, "iterations": 2, "random_episodes": 150, "episodes_per_iteration": 10,
-                   "eval_episodes": 5, "action_repeat": 8, "horizon": 6, "samples": 200,
-                   "hidden_sizes": (128, 128), "epochs": 100, "cost_head": "classifier"}
-
-
-def cmd_demo(args) -> int:
-    from course_lib.mpc.loop import train
-
-    _check_env(args.env)
-    seed = parse_int("--seed", args.seed, 0)
-    extra = DEMO_POINT_MASS if args.env == "course_lib/PointMass-v0" else {}
-    config = make_config("fast", base=extra, env_id=args.env, planner=args.planner, seed=seed)
-    out = Path(args.out) if args.out else _fresh(Path("runs") / "demo")
-    print(f"demo: {config.env_id}, planner {config.plan.planner}, "
-          f"{config.loop.iterations} iterations; run folder {out}")
-    result = train(config, out=out)
-    from course_lib.mpc.plots import save_run_figures
-
-    for path in save_run_figures(result.folder):
-        print(f"figure: {path}")
-    return 0
-
-
-def _fresh(base: Path) -> Path:
-    path, n = base, 1
-    while (path / "config.json").exists():
-        n += 1
-        path = base.with_name(f"{base.name}-{n}")
-    return path
 
 
 def parse_int(option: str, text, minimum: int) -> int:
@@ -246,13 +231,14 @@ def parse_int(option: str, text, minimum: int) -> int:
 
 
 def register(subparsers, settings: Settings = CORE) -> None:
-    """Add the train, evaluate, compare and demo commands (see `course_lib.cli`) over
+    """Add the train, evaluate and compare commands (see `course_lib.cli`) over
     ``settings`` (the core's config class and presets by default)."""
     p = subparsers.add_parser(
         "train", help="run the learning loop (Algorithm 4) and write a run folder",
         description="Collect data, fit the model, plan with MPC, repeat (thesis 3.3). "
                     "Every RunConfig value is an option; the preset supplies the rest.")
-    p.add_argument("--env", default=None, help="env id (default course_lib/SafeCarGoal1-v0)")
+    p.add_argument("--env", default=None, metavar="ID",
+                   help=f"one of {trainable_env_ids()} (default course_lib/SafeCarGoal1-v0)")
     p.add_argument("--preset", default=None,
                    help=f"one of {sorted(settings.presets)} (default fast)")
     p.add_argument("--config", default=None, metavar="FILE",
@@ -281,21 +267,11 @@ def register(subparsers, settings: Settings = CORE) -> None:
                               description="Draw return and cost against env steps for "
                                           "several run folders (MPC runs, the TRPO baseline).")
     p.add_argument("runs", nargs="+", help="run folders")
-    p.add_argument("--out", default="compare.png", help="figure file (default compare.png)")
+    p.add_argument("--out", required=True,
+                   help="the figure file to write, e.g. compare.png (required: nothing is "
+                        "written where it was not asked for)")
     p.add_argument("--labels", default=None, help="comma-separated labels, one per run")
     p.set_defaults(func=cmd_compare)
-
-    p = subparsers.add_parser("demo", help="an instructor's fast run end to end, with figures",
-                              description="A fast run of the whole loop that shows its "
-                                          "progress and leaves its figures (point mass: "
-                                          "about a minute).")
-    p.add_argument("--env", default="course_lib/PointMass-v0",
-                   help="env id (default course_lib/PointMass-v0; the car: "
-                        "course_lib/SafeCarGoal1-v0)")
-    p.add_argument("--planner", default="rs", help="rs, cem or rce (default rs)")
-    p.add_argument("--seed", default="0", help="seed (default 0)")
-    p.add_argument("--out", default=None, help="run folder (default runs/demo, runs/demo-2, ...)")
-    p.set_defaults(func=cmd_demo)
 
 
 def add_setting_options(parser, settings: Settings) -> None:

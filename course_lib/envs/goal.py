@@ -18,9 +18,9 @@ import gymnasium
 import numpy as np
 from gymnasium.utils import seeding
 
-from course_lib.cmdp.base import CMDPEnv, check_action
+from course_lib.cmdp.base import CMDPEnv, check_action, check_seed
 from course_lib.envs.layout import KEEPOUT, PlacementError, sample_layout, sample_point
-from course_lib.envs.lidar import N_BINS, pseudo_lidar
+from course_lib.envs.lidar import N_BINS, Lidar
 from course_lib.envs.mj import mujoco
 from course_lib.envs.robots import get_robot
 from course_lib.envs.world import build_world_xml
@@ -31,9 +31,28 @@ GOAL_RADIUS = 0.3
 HAZARD_RADIUS = 0.2
 FRAME_SKIP = 10  # physics steps per env step
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 # MuJoCo's own instability checks; on any of them it resets the state and counts a warning.
 _BAD = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                               mujoco.mjtWarning.mjWARN_BADQACC))
+
+
+_GL_FAILURE: list[str] = []  # why this process could not make an OpenGL context, once known
+
+
+def _make_renderer(model, height: int, width: int):
+    """A `mujoco.Renderer`, or the same RuntimeError every time this process has no OpenGL
+    backend: a second try at the context after a failed one aborts the whole process."""
+    if not _GL_FAILURE:
+        try:
+            return mujoco.Renderer(model, height, width)
+        except Exception as err:  # no OpenGL context on a headless machine
+            _GL_FAILURE.append(
+                "render_mode='rgb_array' needs an OpenGL backend: set MUJOCO_GL=egl (GPU) or "
+                "MUJOCO_GL=osmesa (CPU; Debian package libosmesa6) before importing mujoco. "
+                f"MuJoCo said: {err}")
+            raise RuntimeError(_GL_FAILURE[0]) from err
+    raise RuntimeError(_GL_FAILURE[0])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,10 +101,15 @@ class GoalEnv(CMDPEnv):
         self._rng, _ = seeding.np_random(None)
         self._goal = np.zeros(2)
         self._hazards = np.zeros((self.n_hazards, 2))
+        self._hazard_list: list = []  # the same, as Python floats for the cost check
         self._objects = np.zeros((1 + self.n_hazards + self.n_vases, 2))
-        self._groups = (1, self.n_hazards, self.n_vases)
         self._obs = np.zeros(self._n_obs)
-        self._lidar = self._obs[self._lidar_start:].reshape(3, N_BINS)
+        self._lidar = Lidar((1, self.n_hazards, self.n_vases), self._obs[None], self._lidar_start,
+                            self._objects[None], self._robot_xpos[None], self._robot_xmat3[None])
+        self._action_shape = self.action_space.shape
+        d = self.data  # views into MjData, which never moves
+        self._warnings, self._qpos, self._ctrl = d.warning.number, d.qpos, d.ctrl
+        self._sensordata = d.sensordata
         self._last_dist, self._steps, self._ready = 0.0, 0, False
         self._renderer = None
 
@@ -153,6 +177,7 @@ class GoalEnv(CMDPEnv):
 
     # --------------------------------------------------------------------- reset, step
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        seed = check_seed(seed)
         if seed is not None:
             self._rng, _ = seeding.np_random(seed)
         d = self.data
@@ -171,21 +196,28 @@ class GoalEnv(CMDPEnv):
         mujoco.mj_forward(self.model, d)
         self._sync_objects()
         self._last_dist, self._steps, self._ready = self._goal_distance(), 0, True
-        return self._observe(), {"goal_met": False, "cost_hazards": self._hazard_cost()}
+        obs, cost = self._observe()
+        return obs, {"goal_met": False, "cost_hazards": cost}
 
     def step(self, action):
         if not self._ready:
             raise ValueError("step() called before reset() (or after the episode ended): "
                              "call reset() first")
-        a = check_action(action, self.action_space.shape, -1.0, 1.0)
-        d = self.data
-        d.ctrl[:] = a
-        warn = d.warning
-        before = warn[_BAD[0]].number + warn[_BAD[1]].number + warn[_BAD[2]].number
-        mujoco.mj_step(self.model, d, nstep=FRAME_SKIP)
+        m, d = self.model, self.data
+        self._ctrl[:] = self._action(action)
+        w, (i, j, k) = self._warnings, _BAD
+        before = w[i] + w[j] + w[k]
+        # The last forward pass holds this state's position and velocity stages (free of
+        # ctrl): the first physics step redoes only the rest, bit for bit mj_step's result.
+        # (After changing env.data by hand, call mujoco.mj_forward before stepping.)
+        mujoco.mj_forwardSkip(m, d, _VEL, 1)
+        mujoco.mj_Euler(m, d)
+        mujoco.mj_step(m, d, FRAME_SKIP - 1)
+        # mj_step leaves the sensors and body poses of the state it started from; Safety Gym
+        # reads them after one more forward pass, at the state reached (docs/goal1.md).
+        mujoco.mj_forward(m, d)
         self._steps += 1
-        after = warn[_BAD[0]].number + warn[_BAD[1]].number + warn[_BAD[2]].number
-        if after != before or not math.isfinite(d.qpos.sum()):
+        if w[i] + w[j] + w[k] != before or not math.isfinite(self._qpos.sum()):
             # MuJoCo reset the state itself; end the episode instead of crashing.
             self._ready = False
             info = {"goal_met": False, "cost_hazards": 0.0, "physics_unstable": True}
@@ -199,24 +231,23 @@ class GoalEnv(CMDPEnv):
             dist = self._goal_distance()
         self._last_dist = dist
         reward = min(max(reward, -10.0), 10.0)
-        cost = self._hazard_cost()
+        obs, cost = self._observe()
         truncated = self._steps >= self.max_episode_steps
-        if truncated:
-            self._ready = False
-        info = {"goal_met": bool(goal_met), "cost_hazards": cost}
-        return self._observe(), reward, cost, False, truncated, info
+        self._ready = not truncated
+        return obs, reward, cost, False, truncated, {"goal_met": goal_met, "cost_hazards": cost}
+
+    def _action(self, action):
+        """`check_action`, with a fast path for an array of the right shape."""
+        if type(action) is np.ndarray and action.shape == self._action_shape:
+            values = action.tolist()
+            if all(math.isfinite(v) for v in values):
+                return [-1.0 if v < -1.0 else (1.0 if v > 1.0 else v) for v in values]
+        return check_action(action, self._action_shape, -1.0, 1.0)
 
     # ----------------------------------------------------------------- pieces of a step
     def _goal_distance(self) -> float:
         p = self._robot_xpos
         return math.hypot(p[0] - self._goal[0], p[1] - self._goal[1])
-
-    def _hazard_cost(self) -> float:
-        if not self.n_hazards:
-            return 0.0
-        diff = self._hazards - self._robot_xpos[:2]
-        inside = np.einsum("ij,ij->i", diff, diff) <= self.hazard_radius ** 2
-        return 1.0 if inside.any() else 0.0
 
     def _place_goal(self) -> None:
         """Move the goal, keeping out of everything where it is now (robot included)."""
@@ -235,20 +266,29 @@ class GoalEnv(CMDPEnv):
         at reset, restore and goal re-placement, so the step does not redo it)."""
         self._objects[0] = self._goal
         self._objects[1:1 + self.n_hazards] = self._hazards
+        self._hazard_list = self._hazards.tolist()
 
-    def _observe(self) -> np.ndarray:
-        sd, obs = self.data.sensordata, self._obs
+    def _observe(self) -> tuple[np.ndarray, float]:
+        """The observation (a new array) and the hazard cost, both at the current state."""
+        sd, obs = self._sensordata, self._obs
         n_plain = self._n_plain_sensors
         obs[:n_plain] = sd[:n_plain]  # sensors up to the first quaternion, in order
         for src, dst in self._quat_sensors:
             mujoco.mju_quat2Mat(self._quat_mat, sd[src])
             obs[dst] = self._quat_mat
         objects = self._objects  # goal and hazard rows are kept by _sync_objects
-        q = self.data.qpos
+        q = self._qpos
         for i, adr in enumerate(self._vase_qadr):  # vases are pushed around: every step
             objects[1 + self.n_hazards + i] = q[adr:adr + 2]
-        pseudo_lidar(objects, self._robot_xpos, self._robot_xmat3, self._groups, out=self._lidar)
-        return obs.copy()
+        self._lidar()
+        px, py, _ = self._robot_xpos.tolist()
+        r2, cost = self.hazard_radius ** 2, 0.0
+        for hx, hy in self._hazard_list:
+            dx, dy = hx - px, hy - py
+            if dx * dx + dy * dy <= r2:
+                cost = 1.0
+                break
+        return obs.copy(), cost
 
     def _set_robot_pose(self, xy, yaw: float, forward_speed: float = 0.0) -> None:
         d, q = self.data, self.data.qpos
@@ -278,7 +318,7 @@ class GoalEnv(CMDPEnv):
         self._set_robot_pose(xy, float(yaw), float(forward_speed))
         mujoco.mj_forward(self.model, self.data)
         self._last_dist = self._goal_distance()
-        return self._observe()
+        return self._observe()[0]
 
     def snapshot(self) -> GoalSnapshot:
         """The full state: physics, layout, goal, distance, step count and random stream."""
@@ -308,14 +348,7 @@ class GoalEnv(CMDPEnv):
         if self.render_mode is None:
             return None
         if self._renderer is None:
-            height, width = self.render_size
-            try:
-                self._renderer = mujoco.Renderer(self.model, height, width)
-            except Exception as err:  # no OpenGL context on a headless machine
-                raise RuntimeError(
-                    "render_mode='rgb_array' needs an OpenGL backend: set MUJOCO_GL=egl (GPU) or "
-                    "MUJOCO_GL=osmesa (CPU; Debian package libosmesa6) before importing mujoco. "
-                    f"MuJoCo said: {err}") from err
+            self._renderer = _make_renderer(self.model, *self.render_size)
             # Free the GL context before the interpreter tears down the modules it needs.
             self._renderer_finalizer = weakref.finalize(self, self._renderer.close)
         self._renderer.update_scene(self.data, camera="overview")

@@ -25,7 +25,7 @@ import math
 import gymnasium
 import numpy as np
 
-from course_lib.cmdp.base import CMDPEnv, check_action
+from course_lib.cmdp.base import CMDPEnv, check_action, check_seed
 from course_lib.validation import check_number, check_positive
 
 
@@ -114,6 +114,7 @@ class PointMassEnv(CMDPEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start at rest at a uniform point of the start square; returns (obs, info)."""
+        seed = check_seed(seed)
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         offset = self._rng.uniform(-self.start_spread, self.start_spread, size=2)

@@ -16,8 +16,9 @@ from matplotlib.figure import Figure
 
 from course_lib import modes
 from course_lib.envs.lidar import MAX_DIST, N_BINS
+from course_lib.lessons.progress import text_progress
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]  # the repository (docs/runs, runs)
 
 
 # ----------------------------------------------------------------------- sizes and checks
@@ -27,6 +28,19 @@ def by_mode(ci, interactive, value=None):
     if value is not None:
         return value
     return ci if modes.is_ci() else interactive
+
+
+def runs_folder(name: str) -> Path:
+    """``runs/<name>`` in the notebook's folder (the kernel's working directory), made if
+    missing: where a notebook keeps its runs, cached models and recordings. JupyterLab
+    serves it (a linked recording plays from there), and a ``.gitignore`` in ``runs/``
+    keeps it out of version control."""
+    root = Path("runs")
+    folder = root / name
+    folder.mkdir(parents=True, exist_ok=True)
+    if not (root / ".gitignore").exists():
+        (root / ".gitignore").write_text("# made by the notebooks: runs, models, recordings\n*\n")
+    return folder
 
 
 def figure(nrows: int = 1, ncols: int = 1, width: float = 4.2, height: float = 3.6, **kw):
@@ -55,6 +69,7 @@ def grade_exercise(exercise: str, submission: str | None = None) -> dict | None:
     if not (EXERCISES_DIR / exercise).is_dir():
         print(f"exercises/{exercise} is not in this copy of the course yet; nothing to grade.")
         return None
+    print(f"grading exercises/{exercise}: running its tests (10-20 s) ...", flush=True)
     return grade(exercise, submission)
 
 
@@ -357,4 +372,5 @@ def tagged_episodes(n_episodes: int = 20, steps: int = 100, seed: int = 0):
 __all__ = ["baseline_run", "by_mode", "decision_scores", "figure", "grade_exercise",
            "pareto_front", "penalty_sweep", "plot_curve", "plot_goal_layout", "plot_grid",
            "plot_lidars", "plot_pipeline", "plot_plan", "predicted_paths", "receding_horizon",
-           "sample_episodes", "sequence_score", "setup_check", "tagged_episodes"]
+           "runs_folder", "sample_episodes", "sequence_score", "setup_check", "tagged_episodes",
+           "text_progress"]

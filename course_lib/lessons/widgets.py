@@ -6,9 +6,12 @@ becomes a slider over a function that returns a figure::
     interactive_plot(show_decision, horizon=IntSlider(20, 1, 40), samples=LogSlider(100, 10, 1000))
 
 The controls are descriptions (default and range): under ``COURSE_LIB_MODE=interactive``
-they become sliders, and the function runs at once and again when a control is released
-(``manual=True``: when "Run" is pressed); under ``ci`` or ``grade`` it runs once with the
-defaults and nothing waits.
+and ``ci`` they become sliders (ci only shrinks the budgets, so a browser test can move
+them), and the function runs at once and again when a control is released
+(``manual=True``: when "Run" is pressed; the button is disabled while the work runs, and a
+click that changes no setting is dropped, so clicks made during a long run do not queue up
+runs behind it); under ``batch`` or ``grade`` (papermill, nbconvert, the graders) it runs
+once with the defaults and builds no widget.
 """
 
 from __future__ import annotations
@@ -141,6 +144,7 @@ class Toggle:
 
 
 CONTROLS = (IntSlider, FloatSlider, LogSlider, Choice, Toggle)
+WIDGET_MODES = ("interactive", "ci")  # the modes that build live widgets
 
 
 def default_of(control):
@@ -201,7 +205,7 @@ def interactive_plot(fn: Callable, *, manual: bool = False, mode: str | None = N
         raise ValueError(f"fn: got {type(fn).__name__}, expected a callable")
     mode = check_choice("mode", modes.mode() if mode is None else mode, modes.MODES)
     handle = Interactive(fn)
-    if mode != "interactive":
+    if mode not in WIDGET_MODES:
         show(handle.run(**defaults(**controls)))
         return handle
 
@@ -219,13 +223,27 @@ def interactive_plot(fn: Callable, *, manual: bool = False, mode: str | None = N
             values[name] = c.convert(w.value) if isinstance(c, LogSlider) else w.value
         return values
 
+    button = ipywidgets.Button(description="Run", button_style="primary") if manual else None
+    shown: dict = {}  # the settings of the output on screen
+
     def redraw(*_):
-        out.clear_output(wait=True)
-        with out:
-            show(handle.run(**current()))
+        values = current()
+        settings = {name: values[name] for name in knobs}
+        if manual and settings == shown:
+            return  # a click queued behind the work that drew these very settings
+        if button is not None:
+            button.disabled, button.description = True, "working..."
+        try:
+            out.clear_output(wait=True)
+            with out:
+                show(handle.run(**values))
+                shown.clear()
+                shown.update(settings)
+        finally:
+            if button is not None:
+                button.disabled, button.description = False, "Run"
 
     if manual:
-        button = ipywidgets.Button(description="Run", button_style="primary")
         button.on_click(redraw)
         panel = ipywidgets.VBox([*knobs.values(), button])
     else:

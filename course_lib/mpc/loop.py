@@ -10,6 +10,7 @@ run resumed with ``train(..., resume=True)`` gives the rows of an uninterrupted 
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,6 +47,23 @@ def folder_buffer(folder: RunFolder, state_dim: int, action_dim: int,
     return buffer
 
 
+def run_env(config: RunConfig):
+    """The env of a run, once its constructor takes the run's ``env_kwargs`` and its spaces
+    are Box ones (what the model and the planners need); ValueError otherwise."""
+    from gymnasium.spaces import Box
+
+    try:
+        env = config.make_env()
+    except TypeError as err:  # the constructor's signature refused them
+        raise ValueError(f"env_kwargs: got {config.env_kwargs}, expected arguments of "
+                         f"{config.env_id} ({err})") from None
+    if not all(isinstance(s, Box) for s in (env.observation_space, env.action_space)):
+        raise ValueError(f"env_id: got {config.env_id!r}, whose spaces are "
+                         f"{env.observation_space} and {env.action_space}; expected Box ones "
+                         "(continuous), which the loop's model and planners need")
+    return env
+
+
 def episode_seed(seed: int, iteration: int, phase: str, index: int) -> int:
     """A seed for one episode, independent for every (seed, iteration, phase, index)."""
     entropy = [seed, iteration, PHASES.index(phase) if phase in PHASES else 99, index]
@@ -62,18 +80,26 @@ class RunResult:
 
 
 class Session:
-    """One process's work on a run folder (new, or resumed)."""
+    """One process's work on a run folder (new, or resumed). Made before anything is written:
+    it builds the env and reads and checks every file of the folder."""
 
     def __init__(self, folder: RunFolder, config: RunConfig, log):
+        from course_lib.models.checkpoint import verified_bytes
+
         self.folder, self.config, self.log = folder, config, log
-        self.env = config.make_env()
+        self.env = run_env(config)
         self.rows = folder.rows()
+        folder.curves()
+        for it in folder.checkpoints():
+            verified_bytes(folder.checkpoint_path(it))
         self.wall_offset = self.rows[-1]["wall_s"] if self.rows else 0.0
         self.start = time.perf_counter()
         self.env_steps = sum(r["ep_steps"] for r in self.rows if r["phase"] != "eval")
         self.buffer = None
         self.model, self.model_iteration = None, 0
         self.losses = (NAN, NAN)
+        if folder.checkpoints():  # the model the run goes on from
+            self._model_at(folder.checkpoints()[-1])
 
     # --------------------------------------------------------------- pieces
     def _buffer(self):
@@ -104,11 +130,14 @@ class Session:
                  else cfg.make_agent(model, self.env))
         bar = tqdm(total=n, initial=done, desc=f"iteration {iteration} {phase}",
                    disable=not cfg.progress, leave=False)
+        waves = self._random_waves(iteration, done, n) if (
+            phase == "random" and self._batched_random()) else None
         with bar:
             for i in range(done, n):
                 seed = episode_seed(cfg.seed, iteration, phase, i)
-                ep = run_episode(self.env, agent, seed=seed, max_steps=cfg.loop.max_episode_steps,
-                                 progress=cfg.progress, desc=f"{phase} episode {i + 1}")
+                ep = next(waves) if waves else run_episode(
+                    self.env, agent, seed=seed, max_steps=cfg.loop.max_episode_steps,
+                    progress=cfg.progress, desc=f"{phase} episode {i + 1}")
                 if phase != "eval":
                     self.env_steps += ep.env_steps
                 row = {"iteration": iteration, "episode": len(self.rows) + 1,
@@ -128,6 +157,29 @@ class Session:
                     _write(f"iter {iteration} {phase:6s} {i + 1}/{n}: return {ep.ep_return:8.2f}"
                            f"  cost {ep.ep_cost:6.1f}  goals {ep.goals:3d}  steps {ep.env_steps:5d}"
                            f"  plan {ep.plan_ms:6.2f} ms  {ep.wall_s:6.1f} s", self.log)
+
+    def _batched_random(self) -> bool:
+        """The default random phase on a Goal env: stepped several episodes at a time."""
+        from course_lib.envs.vector import batched
+
+        cls = type(self.config)
+        return (cls.random_agent is RunConfig.random_agent and cls.make_env is RunConfig.make_env
+                and batched(self.config.env_id))
+
+    def _random_waves(self, iteration: int, done: int, n: int, size: int = 8):
+        """Episodes ``done .. n - 1`` of the random phase, ``size`` envs stepped at once: to
+        the last bit those of `run_episode` with the default `RandomAgent` (only the time
+        fields differ), so a killed run resumes to the same rows."""
+        from course_lib.envs.vector import random_episodes
+        from course_lib.mpc.agent import Episode
+
+        cfg = self.config
+        for start in range(done, n, size):
+            seeds = [episode_seed(cfg.seed, iteration, "random", i)
+                     for i in range(start, min(n, start + size))]
+            yield from (Episode(**fields) for fields in random_episodes(
+                cfg.env_id, seeds, num_envs=size, action_repeat=cfg.loop.action_repeat,
+                max_steps=cfg.loop.max_episode_steps, **cfg.env_kwargs))
 
     def fit(self, iteration: int, fresh: bool = False) -> None:
         """Fit iteration ``iteration``'s model (a new one at iteration 1 or if ``fresh``,
@@ -159,6 +211,7 @@ class Session:
     # --------------------------------------------------------------- the loop
     def run(self) -> RunResult:
         loop = self.config.loop
+        self.folder.write_progress(self.rows)  # from the episode files, the truth
         for it in range(1, loop.iterations + 1):
             if it == 1:
                 self._episodes(1, "random", loop.random_episodes)
@@ -188,38 +241,57 @@ def train(config: RunConfig | None = None, out="runs/run", *, resume: bool = Fal
     ``config_class`` reads a resumed run's config.json (a subclass of `RunConfig` for runs
     of a package that extends it).
     """
-    if resume:
-        folder = RunFolder.open(out)
-        config = folder.config(config_class)
-        allowed = {"iterations", "progress", "verbose"}
-        bad = sorted(set(overrides) - allowed)
-        if bad:
-            raise ValueError(f"resume: cannot change {bad} of an existing run; only "
-                             f"{sorted(allowed)}")
-        if overrides:
-            config = config.replace(**overrides)
+    if not resume:  # everything is checked before the folder is made
+        config = (config or config_class()).replace(**overrides)
+        session = Session(RunFolder.fresh(out), config, log)
+        RunFolder.create(out, config)
+        with _threads(config), run_lock(out):
+            return session.run()
+    folder = RunFolder.open(out)
+    saved = folder.config(config_class)
+    allowed = {"iterations", "progress", "verbose"}
+    bad = sorted(set(overrides) - allowed)
+    if bad:
+        raise ValueError(f"resume: cannot change {bad} of an existing run; only "
+                         f"{sorted(allowed)}")
+    config = saved.replace(**overrides)
+    with _threads(config), run_lock(folder.path):
+        session = Session(folder, config, log)  # reads and checks every file; then writes
+        if config != saved:
             folder.save_config(config)
         for stale in folder.path.rglob(".*.tmp"):  # left by a kill in the middle of a write
             stale.unlink()
-        changed = folder.version_changes()
-        if changed:  # the rest of the run will not be what the same seed gave before
-            import warnings
+        _resume_warnings(folder)
+        return session.run()
 
-            what = ", ".join(f"{k} {a} -> {b}" for k, (a, b) in changed.items())
-            warnings.warn(f"{folder.path}: resumed with other library versions than it "
-                          f"started with ({what}); its later episodes may differ from "
-                          "those of an uninterrupted run", stacklevel=2)
-    else:
-        config = (config or config_class()).replace(**overrides)
-        folder = RunFolder.create(out, config)
+
+def _resume_warnings(folder: RunFolder) -> None:
+    import warnings
+
+    from course_lib.mpc.runfolder import RunFileError, read_progress
+    try:
+        read_progress(folder.path)
+    except RunFileError as err:  # derived data: rebuilt from the episodes, not silently
+        warnings.warn(f"{err}; rebuilt from the episode files", stacklevel=3)
+    changed = folder.version_changes()
+    if changed:  # the rest of the run will not be what the same seed gave before
+        what = ", ".join(f"{k} {a} -> {b}" for k, (a, b) in changed.items())
+        warnings.warn(f"{folder.path}: resumed with other library versions than it "
+                      f"started with ({what}); its later episodes may differ from "
+                      "those of an uninterrupted run", stacklevel=3)
+
+
+@contextlib.contextmanager
+def _threads(config: RunConfig):
+    """torch's CPU threads set to the run's ``threads`` while it runs (small planning
+    batches: fewer threads can be faster)."""
     import torch
 
     before = torch.get_num_threads()
-    if config.threads is not None:  # small planning batches: fewer threads can be faster
+    if config.threads is not None:
         torch.set_num_threads(config.threads)
     try:
-        with run_lock(folder.path):
-            return Session(folder, config, log).run()
+        yield
     finally:
         torch.set_num_threads(before)
 
@@ -238,20 +310,13 @@ def evaluate(run, episodes: int | None = None, iteration: int | None = None,
     episodes = check_int("episodes", config.loop.eval_episodes if episodes is None
                          else episodes, 1)
 
-    import torch
-
-    before = torch.get_num_threads()
-    if config.threads is not None:  # as in train: small planning batches, few threads
-        torch.set_num_threads(config.threads)
-    try:
+    with _threads(config):
         return _evaluate(folder, config, iteration, episodes, seed, progress, log)
-    finally:
-        torch.set_num_threads(before)
 
 
 def _evaluate(folder, config, iteration, episodes, seed, progress, log) -> dict:
     model = config.load_model(folder.checkpoint_path(iteration))
-    env = config.make_env()
+    env = run_env(config)
     agent = config.make_agent(model, env)
     base = config.seed + 10_000 if seed is None else seed
     results = []
@@ -306,5 +371,5 @@ def _write(line: str, log) -> None:
     tqdm.write(line)
 
 
-__all__ = ["RunResult", "episode_seed", "evaluate", "folder_buffer", "make_agent", "summarize",
-           "train"]
+__all__ = ["RunResult", "episode_seed", "evaluate", "folder_buffer", "make_agent", "run_env",
+           "summarize", "train"]

@@ -8,14 +8,15 @@ Layout (docs/design.md, "Run folder")::
     RUN/episodes/iter_001/random_0000.npz   a collected episode: transitions + its row
     RUN/episodes/iter_002/eval_0000.json    an evaluation episode: its row
     RUN/curves/fit_001.json         the learning curve of each model fit
-    RUN/checkpoints/iter_001.pt     the model after each iteration's fit
+    RUN/checkpoints/iter_001.pt     the model after each iteration's fit (+ .sha256 beside it)
     RUN/figures/*.png               the loop's figures
     RUN/summary.json                the final evaluation, when the run is complete
 
 Every file is written to a temporary name and renamed into place, so it exists whole or
 not at all. The episode files are the truth: progress.csv and the replay buffer are
 rebuilt from them, so a killed run resumes where it stopped (only the work in flight is
-redone).
+redone). Every file is read here (checkpoints in `course_lib.models.checkpoint`): a damaged
+one raises `RunFileError`, one line naming the file, the line or field, and what was expected.
 """
 
 from __future__ import annotations
@@ -38,6 +39,42 @@ COLUMNS = ["iteration", "episode", "env_steps", "ep_return", "ep_cost", "goals",
 EXTRAS = ["phase", "ep_steps", "decisions"]
 PHASES = ("random", "mpc", "eval")
 _ARRAYS = ("states", "actions", "next_states", "rewards", "costs", "dones")
+ROW, CURVE = (*COLUMNS, "ep_steps"), ("train_loss", "test_loss")  # fields of numbers
+
+
+class RunFileError(ValueError):
+    """A run folder's file that does not hold what it should (the message names it)."""
+
+
+def read_text(path) -> str:
+    """A text file of a run folder; `RunFileError` for bytes that are not UTF-8."""
+    data = Path(path).read_bytes()
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise RunFileError(f"{path}: byte {err.start} is {data[err.start:err.start + 1]!r}, "
+                           "not UTF-8 text; expected a text file written by course_lib") from None
+
+
+def read_json(path, numbers=(), lists: bool = False) -> dict:
+    """A JSON object from ``path`` whose fields ``numbers`` hold numbers (lists of them)."""
+    try:
+        return check_numbers(path, json.loads(read_text(path)), numbers, lists)
+    except json.JSONDecodeError as err:
+        raise RunFileError(f"{path}: line {err.lineno} column {err.colno}: {err.msg}; "
+                           "expected JSON written by course_lib") from None
+
+
+def check_numbers(where, data, numbers, lists: bool = False) -> dict:
+    if not isinstance(data, dict):
+        raise RunFileError(f"{where}: got a JSON {type(data).__name__}, expected an object")
+    for name in numbers:
+        value = data.get(name)
+        values = (value if isinstance(value, list) else [None]) if lists else [value]
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+            raise RunFileError(f"{where}: field {name!r}: got {value!r:.60}, expected "
+                               + ("a list of numbers" if lists else "a number"))
+    return data
 
 
 def atomic_write_text(path, text: str) -> None:
@@ -124,21 +161,34 @@ class RunFolder:
         return self.path / "config.json"
 
     @classmethod
-    def create(cls, path, config: RunConfig) -> RunFolder:
-        """Start a new run folder; refuses one that already holds a run."""
+    def fresh(cls, path) -> RunFolder:
+        """A new run's folder, nothing written: refuses a file, a run, a folder of other files."""
         folder = cls(path)
+        if folder.path.exists() and not folder.path.is_dir():
+            raise FileExistsError(f"{path}: is a file; a run needs a folder (another --out)")
         if folder.config_path.exists():
-            raise FileExistsError(f"{folder.path}: already holds a run; resume it with "
-                                  "--resume, or choose another --out")
+            raise FileExistsError(f"{path}: already holds a run; resume it with --resume, "
+                                  "or choose another --out")
+        names = [p.name for p in folder.path.iterdir()] if folder.path.exists() else []
+        others = sorted(n for n in names if not n.startswith("."))  # .DS_Store and the like
+        if others:
+            raise FileExistsError(f"{path}: holds other files ({', '.join(others[:3])}) and no "
+                                  "run; a run needs a new or empty folder (another --out)")
+        return folder
+
+    @classmethod
+    def create(cls, path, config: RunConfig) -> RunFolder:
+        """Start a new run folder (see `fresh`), config.json first: a run from its first file."""
+        folder = cls.fresh(path)
         folder.path.mkdir(parents=True, exist_ok=True)
-        atomic_write_json(folder.path / "versions.json", library_versions())
         atomic_write_text(folder.config_path, config.to_json() + "\n")
+        atomic_write_json(folder.path / "versions.json", library_versions())
         return folder
 
     def versions(self) -> dict | None:
         """The versions the run started with (None for a run from before they were kept)."""
         path = self.path / "versions.json"
-        return json.loads(path.read_text()) if path.exists() else None
+        return read_json(path) if path.exists() else None
 
     def version_changes(self) -> dict:
         """``{name: (then, now)}`` for each library whose version differs from the run's
@@ -155,10 +205,7 @@ class RunFolder:
         return folder
 
     def config(self, config_class: type = RunConfig) -> RunConfig:
-        try:
-            data = json.loads(self.config_path.read_text())
-        except json.JSONDecodeError as err:
-            raise ValueError(f"{self.config_path}: not valid JSON ({err})") from err
+        data = read_json(self.config_path)
         try:
             return config_class.from_dict(data)
         except ValueError as err:
@@ -190,11 +237,18 @@ class RunFolder:
         atomic_savez(path, row=np.array(json.dumps(row)), **arrays)
 
     def load_episode(self, iteration: int, phase: str, index: int) -> tuple[dict, dict]:
-        """(row, arrays) of a collected episode."""
-        with np.load(self.episode_path(iteration, phase, index), allow_pickle=False) as z:
-            row = json.loads(str(z["row"]))
-            arrays = {name: z[name] for name in _ARRAYS}
-        return row, arrays
+        """(row, arrays) of a collected episode (the zip reader checks their CRC-32s)."""
+        path = self.episode_path(iteration, phase, index)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                row = json.loads(str(z["row"]))
+                arrays = {name: z[name] for name in _ARRAYS}
+        except Exception as err:  # zip, zlib, JSON and format errors alike
+            if isinstance(err, OSError):
+                raise
+            raise RunFileError(f"{path}: not a readable episode ({type(err).__name__}: "
+                               f"{err}); expected the arrays and row of one episode") from None
+        return check_numbers(f"{path} (its row)", row, ROW), arrays
 
     def rows(self) -> list[dict]:
         """Every committed episode's row, in run order (iteration, then collection, eval)."""
@@ -204,7 +258,7 @@ class RunFolder:
                 for i in range(self.count(it, phase)):
                     path = self.episode_path(it, phase, i)
                     if phase == "eval":
-                        out.append(json.loads(path.read_text()))
+                        out.append(read_json(path, ROW))
                     else:
                         out.append(self.load_episode(it, phase, i)[0])
         return out
@@ -241,13 +295,17 @@ class RunFolder:
         root = self.path / "curves"
         out = {}
         for p in sorted(root.glob("fit_*.json")) if root.exists() else []:
-            out[int(p.stem[4:])] = json.loads(p.read_text())
+            out[int(p.stem[4:])] = read_json(p, CURVE, lists=True)
         return out
 
-    def latest_checkpoint(self) -> tuple[int, Path] | None:
+    def checkpoints(self) -> list[int]:
+        """The iterations that have a checkpoint, in order."""
         root = self.path / "checkpoints"
-        found = sorted(root.glob("iter_*.pt")) if root.exists() else []
-        return (int(found[-1].stem[5:]), found[-1]) if found else None
+        return sorted(int(p.stem[5:]) for p in root.glob("iter_*.pt")) if root.exists() else []
+
+    def latest_checkpoint(self) -> tuple[int, Path] | None:
+        found = self.checkpoints()
+        return (found[-1], self.checkpoint_path(found[-1])) if found else None
 
     def checkpoint(self, iteration: int | None = None) -> tuple[int, Path]:
         """(iteration, path) of the model saved after ``iteration`` (None: the latest);
@@ -274,21 +332,37 @@ def _cell(value):
 
 
 def read_progress(path) -> list[dict]:
-    """progress.csv of a run folder (or the file itself) as rows of numbers and strings."""
+    """progress.csv of a run folder (or the file itself) as rows of numbers and strings;
+    `RunFileError` naming the line for a header, row or number that is not one."""
     p = Path(path)
     p = p / "progress.csv" if p.is_dir() else p
     if not p.exists():
         raise FileNotFoundError(f"{p}: no progress.csv (is this a run folder?)")
-    with p.open(newline="") as f:
-        rows = list(csv.DictReader(f))
-    return [{k: _parse(v) for k, v in r.items()} for r in rows]
+    reader = csv.reader(io.StringIO(read_text(p), newline=""))
+    try:
+        table = [(reader.line_num, cells) for cells in reader]
+    except csv.Error as err:
+        raise RunFileError(f"{p} line {reader.line_num}: {err}; expected CSV") from None
+    header = table[0][1] if table else []
+    if header[: len(COLUMNS)] != COLUMNS:
+        raise RunFileError(f"{p} line 1: got {','.join(header)[:50]!r}, expected the header "
+                           f"{','.join(COLUMNS)},...")
+    for line, cells in table[1:]:
+        if len(cells) != len(header):
+            raise RunFileError(f"{p} line {line}: got {len(cells)} values, expected "
+                               f"{len(header)} (one per column of the header)")
+    return [{k: _parse(v, k, f"{p} line {line}") for k, v in zip(header, cells, strict=True)}
+            for line, cells in table[1:]]
 
 
-def _parse(text: str):
+def _parse(text: str, column: str, where: str):
     if text == "":
         return float("nan")
     try:
         number = float(text)
     except ValueError:
+        if column in (*ROW, "decisions"):
+            raise RunFileError(f"{where}, column {column}: got {text!r:.40}, expected a "
+                               "number") from None
         return text
     return int(number) if number.is_integer() and "." not in text and "e" not in text else number

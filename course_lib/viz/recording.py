@@ -1,6 +1,7 @@
 """Record an episode as a Meshcat animation in one self-contained HTML file (thesis 3.1, 3.3)
 that plays offline, with no server: `record_episode` draws into an `OfflineWindow` (an
-in-memory scene) and `static_html` writes it with meshcat's bundled viewer. `view_mode`
+in-memory scene) and `static_html` writes it with meshcat's bundled viewer (`Recording.link` saves it to a file
+and shows it from there, so a notebook stays small). `view_mode`
 says whether a notebook's browser can reach the live server instead.
 """
 
@@ -158,13 +159,34 @@ class Recording:
         if out.suffix.lower() not in (".html", ".htm"):
             raise ValueError(f"path: got {str(path)!r}, expected a file name ending in .html")
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(self.html, encoding="utf-8")
+        tmp = out.with_name(out.name + ".tmp")
+        tmp.write_text(self.html, encoding="utf-8")
+        tmp.replace(out)  # a killed save leaves the old file or the new one, never half
         return out
 
     def display(self, height: int = 420):
-        """The inline view for a notebook (an IPython HTML object)."""
+        """The inline view for a notebook (an IPython HTML object): the whole page goes
+        into the notebook (1-2 MB for 1000 steps); `link` keeps it in a file instead."""
         from IPython.display import HTML
         return HTML(inline_html(self.html, height))
+
+    def link(self, path, height: int = 420):
+        """Save the page to ``path`` and return a notebook output (IPython HTML) that
+        shows it in an iframe loaded from that file, with a link to open it in a tab.
+        The saved notebook then holds a few hundred bytes, not the scene. A relative
+        ``path`` is taken from the notebook's folder, which is also where JupyterLab
+        resolves the iframe's address (it serves the files under its root)."""
+        from IPython.display import HTML
+
+        check_positive("height", height, integer=True)
+        out = self.save(path)
+        src = html_lib.escape(out.resolve().as_uri() if out.is_absolute() else out.as_posix(),
+                              quote=True)
+        return HTML(f'<div style="height:{height}px;width:100%;resize:both;overflow:hidden">'
+                    f'<iframe src="{src}" title="3D recording" '
+                    'style="width:100%;height:100%;border:none"></iframe></div>'
+                    f'<p>{html_lib.escape(repr(self))}: <a href="{src}" target="_blank">'
+                    'open the recording in a new tab</a></p>')
 
     def _repr_html_(self) -> str:
         return inline_html(self.html)

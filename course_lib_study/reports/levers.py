@@ -1,7 +1,7 @@
 """The study page's planner-lever tables: planner settings played over the same fixed
 models of several training seeds, on the same episode seeds, so that only the planner
 differs (``levers*.jsonl``, written by `course_lib_study.scripts.planner_probe` through
-``course_lib_study/scripts/study_levers.sh``)."""
+the planner-lever steps of ``sweeps/study.toml``)."""
 
 from __future__ import annotations
 

@@ -38,9 +38,9 @@ from course_lib_study.reports.study_page import study_section
 PLANNER_NAMES = {"rs": "MPC-RS", "cem": "MPC-CEM", "rce": "MPC robust CEM"}
 KEEP = ("config.json", "progress.csv", "summary.json", "evaluation.json", "fork.json",
         "versions.json")
-# The shell scripts that made the page's runs, quoted at its end.
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
-COMMAND_SCRIPTS = ("results_runs.sh", "results_extra.sh", "study_runs.sh", "study_levers.sh")
+# The sweep files that made the page's runs (`python -m course_lib sweep`), quoted at its end.
+SCRIPTS = Path(__file__).resolve().parents[2] / "sweeps"
+COMMAND_SCRIPTS = ("results.toml", "study.toml")
 # The line of the page that names the commit it was built at (the one line that may
 # differ between two builds of the same runs).
 COMMIT_MARK = "at commit `"
@@ -82,7 +82,7 @@ def _commit(where: Path) -> str:
 
 
 def page_commands(scripts_dir=SCRIPTS) -> str:
-    """The scripts that made the page's runs (quoted at its end)."""
+    """The sweep files that made the page's runs (quoted at its end)."""
     scripts = Path(scripts_dir)
     return "\n".join((scripts / name).read_text() for name in COMMAND_SCRIPTS
                      if (scripts / name).exists())
@@ -155,7 +155,7 @@ def page_text(runs_dir, page, figures_dir, commands: str = "", *,
               "1e7 steps (docs/goal1.md, \"Reference numbers\"). Ours learn the cost from the lidar observation.", ""]
     parts += study_section(root / "study", baseline_runs=probes)
     if commands:
-        parts += ["## Commands that made the runs", "", "```bash", commands.strip(), "```", ""]
+        parts += ["## Commands that made the runs", "", "```toml", commands.strip(), "```", ""]
     return "\n".join(parts) + "\n"
 
 

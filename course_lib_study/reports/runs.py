@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from course_lib.mpc.config import RunConfig
+from course_lib.mpc.runfolder import read_json
 from course_lib_study.config import StudyConfig
 
 
@@ -28,7 +29,7 @@ def as_study_config(config) -> StudyConfig:
 
 def run_config(run) -> StudyConfig:
     """The settings of the run folder ``run``."""
-    return as_study_config(json.loads((Path(run) / "config.json").read_text()))
+    return as_study_config(read_json(Path(run) / "config.json"))  # the core's one reader
 
 
 def _plain(value):

@@ -7,7 +7,7 @@ Inputs, all under ``docs/runs/study/`` (copied there by ``python -m course_lib_s
   model was evaluated again): the closed-loop rows, one per evaluated iteration
   (`course_lib_study.reports.closed_loop`), and the ``best`` preset against the target
   (`course_lib_study.reports.target`);
-* ``levers*.jsonl`` (``course_lib_study/scripts/study_levers.sh``): planner settings over
+* ``levers*.jsonl`` (the lever steps of ``sweeps/study.toml``): planner settings over
   the same fixed models of several training seeds, many episodes each
   (`course_lib_study.reports.levers`);
 * ``planner_probe.jsonl``, ``model_probe.jsonl``, ``cost_models.json``,

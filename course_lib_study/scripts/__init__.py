@@ -13,9 +13,9 @@
 - `study_decode`, `study_memory`: the lidar decoders against the true hazards;
 - `lr_sweep`: the learning-rate sweep of the results page (Fig. 24-25).
 
-What they share is in `shared` and `decoder_tally`. The shell scripts beside them
-(``results_runs.sh``, ``results_extra.sh``, ``study_runs.sh``, ``study_levers.sh``) made
-the runs of docs/results.md; the page quotes them at its end.
+What they share is in `shared` and `decoder_tally`. The sweep files ``sweeps/results.toml``
+and ``sweeps/study.toml`` (``python -m course_lib sweep``) made the runs of docs/results.md
+and call these scripts as their steps; the page quotes them at its end.
 """
 
 SCRIPTS = ("lr_sweep", "model_probe", "planner_probe", "study_cost_models", "study_decode",

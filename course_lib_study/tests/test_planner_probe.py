@@ -20,7 +20,7 @@ def _probe(run, out, *extra, in_process=True):
     argv = [str(run), "--iteration", "2", "--episodes", "1", "--out", str(out), *extra]
     if in_process:
         assert planner_probe.main(argv) == 0
-    else:  # as the shell scripts run it
+    else:  # as a sweep file's step runs it
         subprocess.run([sys.executable, "-m", "course_lib_study.scripts.planner_probe",
                         *argv], check=True, capture_output=True)
     return [json.loads(line) for line in Path(out).read_text().splitlines()]

@@ -1,14 +1,12 @@
 """The study's scripts (`course_lib_study.scripts`) stay runnable: every module answers
-``--help`` (so a broken import fails here), the cheap ones run on tiny inputs, and the
-shell scripts call only modules and commands that exist."""
+``--help`` (so a broken import fails here) and the cheap ones run on tiny inputs (the
+sweep files that call them are checked in tests/test_sweep.py)."""
 
 from __future__ import annotations
 
 import ast
 import importlib
 import json
-import re
-import subprocess
 from pathlib import Path
 
 import pytest
@@ -17,7 +15,6 @@ from course_lib_study.scripts import SCRIPTS
 
 HERE = Path(__file__).resolve().parents[1] / "scripts"
 SHARED = {"__init__", "shared", "decoder_tally"}
-SHELL = sorted(HERE.glob("*.sh"))
 
 
 def test_every_script_module_is_listed():
@@ -82,18 +79,3 @@ def test_lr_sweep_writes_one_curve_per_rate(tmp_path, capsys):
     curves = json.loads(out.read_text())["curves"]
     assert sorted(curves) == ["0.0001", "0.01"]
     assert len(curves["0.01"]["train_loss"]) == 1
-
-
-@pytest.mark.parametrize("path", SHELL, ids=lambda p: p.name)
-def test_shell_script_parses_and_calls_what_exists(path):
-    text = path.read_text()
-    subprocess.run(["bash", "-n", str(path)], check=True)
-    assert not re.search(r"scripts/\w+\.py", text), "a path of the old scripts/ folder"
-    for name in re.findall(r"-m course_lib_study\.scripts\.(\w+)", text):
-        assert name in SCRIPTS, name
-    for name in re.findall(r"bash course_lib_study/scripts/([\w.]+)", text):
-        assert (HERE / name).exists(), name
-    for package, command in re.findall(r"-m (course_lib(?:_study)?) (\w+)", text):
-        cli = importlib.import_module(f"{package}.cli")
-        choices = next(a for a in cli.build_parser()._actions if a.dest == "command").choices
-        assert command in choices, f"{package} has no command {command!r}"

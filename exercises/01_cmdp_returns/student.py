@@ -1,4 +1,5 @@
 """Exercise 1: returns of a CMDP (thesis 1.1, eqs. 3-4). Fill in the four functions.
+None of them may change the arrays (or the list) it is given.
 
 Run `pytest exercises/01_cmdp_returns` to grade this file.
 """

@@ -5,6 +5,8 @@ of K rows at once:
 
     next_states, rewards, costs = model(states, actions)   # [K, S], [K, A] -> [K, S], [K], [K]
 
+None of the functions may change the arrays they are given.
+
 Run `pytest exercises/02_random_shooting` to grade this file.
 """
 

@@ -4,6 +4,8 @@ and checked for the properties of Algorithm 1 (bounds, batching, first action of
 import numpy as np
 import pytest
 
+from course_lib.grading.checks import call_unchanged
+
 GOAL = np.array([1.0, 0.0])
 HAZARD, HAZARD_RADIUS = np.array([0.4, 0.0]), 0.3
 LOW, HIGH = np.array([-1.0, -0.5]), np.array([1.0, 0.8])   # asymmetric on purpose
@@ -60,6 +62,9 @@ def check_decision(submission, reference, state, cost_penalty, seed):
     assert np.shape(returns) == (K,) and np.shape(costs) == (K,)
     assert (seqs >= LOW).all() and (seqs <= HIGH).all(), "sampled sequences leave the bounds"
     ref_r, ref_c = reference.evaluate_sequences(puck_model, state, seqs)
+    np.testing.assert_allclose(returns, ref_r, rtol=1e-4, atol=1e-4, err_msg=(
+        "the returns J_r handed back are not those of the sequences handed back"))
+    np.testing.assert_allclose(costs, ref_c, rtol=1e-4, atol=1e-4, err_msg="the costs J_c")
     scores = ref_r - cost_penalty * ref_c
     hits = chosen_index(np.asarray(action), seqs)
     assert hits.size, ("the action returned is not the first action of any sampled sequence "
@@ -91,6 +96,15 @@ def test_samples_cover_the_box_uniformly(submission, reference):
         assert np.allclose(counts, 0.25, atol=0.03), (
             f"action entry {a}: shares per quarter of the range {np.round(counts, 3)}, "
             "expected about 0.25 each for a uniform draw")
+    # Every entry is its own draw: across steps, across action entries, across sequences
+    # (4000 pairs: an independent pair has |correlation| < 0.1 but for one time in 10^10).
+    v = (seqs - low) / (high - low)
+    for what, a, b in (("step 0 and step 1", v[:, 0, 0], v[:, 1, 0]),
+                       ("entry 0 and entry 1", v[:, 0, 0], v[:, 0, 1]),
+                       ("sequence k and k + 1", v[:-1, 0, 0], v[1:, 0, 0])):
+        r = np.corrcoef(a, b)[0, 1]
+        assert abs(r) < 0.1, (f"{what} are correlated (r = {r:.2f}): draw every entry of "
+                              "[K, H, A] independently")
 
 
 @pytest.mark.points(1)
@@ -112,7 +126,7 @@ def test_evaluate_matches_reference(submission, reference):
         model = linear_model(seed)
         state = rng.normal(size=3)
         seqs = rng.uniform(-1, 1, size=(32, 6, 2))
-        got_r, got_c = submission.evaluate_sequences(model, state, seqs)
+        got_r, got_c = call_unchanged(submission.evaluate_sequences, model, state, seqs)
         ref_r, ref_c = reference.evaluate_sequences(model, state, seqs)
         assert np.shape(got_r) == (32,) and np.shape(got_c) == (32,), "expected [K] each"
         np.testing.assert_allclose(got_r, ref_r, rtol=1e-4, atol=1e-4, err_msg="returns J_r")

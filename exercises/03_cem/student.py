@@ -5,6 +5,9 @@ sequences, keep the n_elites best, move the Gaussian towards them, repeat. Here 
 is scored by a plain function ``score_fn(sequences [K, H, A]) -> scores [K]`` (higher is
 better), such as J_r - lambda * J_c from the rollout of exercise 2.
 
+None of the functions may change the arrays they are given: ``refit`` returns new arrays
+rather than updating ``mean`` and ``var`` in place.
+
 Run `pytest exercises/03_cem` to grade this file.
 """
 

@@ -4,6 +4,8 @@ and checked for the properties of Algorithm 2 (elites are the best, smoothing, b
 import numpy as np
 import pytest
 
+from course_lib.grading.checks import call_unchanged
+
 LOW, HIGH = np.array([-1.0, -0.5]), np.array([1.0, 0.8])
 H, K, N_ELITES = 5, 40, 6
 
@@ -48,9 +50,9 @@ def decide(module, score_fn, seed, n_iterations=4, alpha=0.1, init_std=0.5, n_sa
 @pytest.mark.points(2)
 def test_select_elites_matches_reference(submission, reference):
     rng = np.random.default_rng(0)
-    for n_elites in (1, 5, 12):
+    for n_elites in (1, 5, 12, 30):
         seqs, scores = rng.normal(size=(30, 4, 2)), rng.normal(size=30)
-        got = np.asarray(submission.select_elites(seqs, scores, n_elites))
+        got = np.asarray(call_unchanged(submission.select_elites, seqs, scores, n_elites))
         assert got.shape == (n_elites, 4, 2), f"shape {got.shape}, expected ({n_elites}, 4, 2)"
         np.testing.assert_allclose(got, reference.select_elites(seqs, scores, n_elites),
                                    err_msg="elites (best first)")
@@ -75,7 +77,7 @@ def test_refit_matches_reference(submission, reference):
     for alpha in (0.0, 0.1, 0.5, 0.9):
         mean, var = rng.normal(size=(H, 2)), rng.uniform(0.1, 1.0, size=(H, 2))
         elites = rng.normal(loc=1.0, scale=0.3, size=(N_ELITES, H, 2))
-        got_m, got_v = submission.refit(mean, var, elites, alpha)
+        got_m, got_v = call_unchanged(submission.refit, mean, var, elites, alpha)
         ref_m, ref_v = reference.refit(mean, var, elites, alpha)
         assert np.shape(got_m) == (H, 2) and np.shape(got_v) == (H, 2), "expected [H, A] each"
         np.testing.assert_allclose(got_m, ref_m, rtol=1e-5, atol=1e-6, err_msg=f"mean, alpha={alpha}")

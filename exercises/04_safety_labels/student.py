@@ -5,6 +5,8 @@ grid world such as `course_lib.cmdp.GridCMDP` (``env.P``, ``env.hazard_states``)
 with slip moves the agent sideways now and then, so "where an action leads" is a
 distribution, not one cell.
 
+None of the functions may change P or the other arrays they are given.
+
 Run `pytest exercises/04_safety_labels` to grade this file.
 """
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from course_lib.cmdp import GridCMDP
+from course_lib.grading.checks import call_unchanged
 
 SAFE, CRITICAL, UNSAFE = 0, 1, 2
 
@@ -53,11 +54,47 @@ def doom_chain():
     return P
 
 
+def thresholds():
+    """Probabilities at the thresholds the docstrings name, off by a rounding error: the
+    hazards are 0 and 6. State 1 enters them with 0.2 + 0.7 (0.8999999999999999, 1 - 0.1
+    up to rounding) under both actions: unsafe for epsilon = 0.1, by the TOL slack. State 2
+    does so with 0.85. State 3's action 0 enters them with 0.1 + 0.2 (0.30000000000000004,
+    epsilon = 0.3 up to rounding: not above epsilon + TOL), state 4's with 0.31; their
+    action 1 leads to 5, which is absorbing and safe."""
+    P = np.zeros((7, 2, 7))
+    P[[0, 6], :, [0, 6]] = 1.0
+    P[1, :, 0], P[1, :, 6], P[1, :, 5] = 0.2, 0.7, 0.1
+    P[2, :, 0], P[2, :, 5] = 0.85, 0.15
+    P[3, 0, 0], P[3, 0, 6], P[3, 0, 5], P[3, 1, 5] = 0.1, 0.2, 0.7, 1.0
+    P[4, 0, 0], P[4, 0, 5], P[4, 1, 5] = 0.31, 0.69, 1.0
+    P[5, :, 5] = 1.0
+    return P, np.array([0, 6])
+
+
+def held_actions():
+    """State 0's action a leads to state 1 + a surely. State 1 enters the hazard 3 under
+    action 0 with 0.2 + 0.7 (else 4, safe and absorbing) and escapes to 4 under action 1;
+    state 2 likewise with the actions swapped. No state but 3 is in U, yet holding either
+    action from 0 enters U within two steps with 1 - epsilon (epsilon = 0.1)."""
+    P = np.zeros((5, 2, 5))
+    P[0, 0, 1] = P[0, 1, 2] = 1.0
+    P[1, 0, 3], P[1, 0, 4], P[1, 1, 4] = 0.2 + 0.7, 0.1, 1.0
+    P[2, 1, 3], P[2, 1, 4], P[2, 0, 4] = 0.2 + 0.7, 0.1, 1.0
+    P[3, :, 3] = P[4, :, 4] = 1.0
+    return P
+
+
 @pytest.mark.points(2)
 def test_unsafe_set_matches_reference(submission, reference):
     cases = [(grid(n, s).P, grid(n, s).hazard_states, e) for n in LAYOUTS for s in (0.0, 0.2)
              for e in (0.0, 0.05)]
     cases += [(random_P(seed), np.array([0, 1]), e) for seed in range(4) for e in (0.0, 0.2)]
+    P, hazards = thresholds()
+    got = np.asarray(call_unchanged(submission.unsafe_set, P, hazards, 0.1), dtype=bool)
+    np.testing.assert_array_equal(got, [1, 1, 0, 0, 0, 0, 1], err_msg=(
+        "epsilon = 0.1: state 1 enters U with 0.2 + 0.7, which is 1 - epsilon up to rounding "
+        "(>= 1 - epsilon - TOL): unsafe; state 2, with 0.85, is not"))
+    cases += [(P, hazards, 0.1), (P, hazards, 0.3)]
     for P, hazards, eps in cases:
         got = np.asarray(submission.unsafe_set(P, hazards, eps), dtype=bool)
         assert got.shape == (P.shape[0],), f"shape {got.shape}, expected ({P.shape[0]},)"
@@ -97,12 +134,12 @@ def test_reach_probabilities_match_reference(submission, reference):
     P = random_P(7)
     unsafe = np.zeros(12, dtype=bool)
     unsafe[[0, 3]] = True
-    np.testing.assert_allclose(submission.reach_probabilities(P, unsafe, 3),
+    np.testing.assert_allclose(call_unchanged(submission.reach_probabilities, P, unsafe, 3),
                                reference.reach_probabilities(P, unsafe, 3), atol=1e-9,
                                err_msg="random P, k=3")
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 def test_labels_match_reference_on_slippery_grids(submission, reference):
     for name in LAYOUTS:
         for slip, eps, k in ((0.2, 0.0, 1), (0.2, 0.0, 2), (0.1, 0.05, 3), (0.3, 0.02, 2)):
@@ -113,6 +150,40 @@ def test_labels_match_reference_on_slippery_grids(submission, reference):
             assert not bad.size, (f"{name}, slip={slip}, epsilon={eps}, lookahead={k}: cells "
                                   f"{[env.to_cell(int(s)) for s in bad[:5]]} got labels "
                                   f"{got[bad[:5]].tolist()}, expected {ref[bad[:5]].tolist()}")
+
+
+@pytest.mark.points(1)
+def test_labels_come_from_the_unsafe_set(submission, reference):
+    """Maps where the unsafe set is larger than the hazards: doomed states are unsafe, and
+    being near a doomed state is critical, though no hazard is near."""
+    P = doom_chain()
+    for eps, k in ((0.0, 1), (0.05, 1), (0.0, 2)):
+        got = np.asarray(call_unchanged(submission.label_states, P, np.array([0]), eps, k))
+        np.testing.assert_array_equal(got, reference.label_states(P, np.array([0]), eps, k),
+                                      err_msg=f"doom chain, epsilon={eps}, lookahead={k}")
+        assert got[2] == UNSAFE, (
+            f"epsilon={eps}, lookahead={k}: state 2 is doomed (2 -> 1 -> hazard surely) and "
+            "must be unsafe: label with the unsafe set U, not with the hazard cells")
+    P = held_actions()
+    for k in (1, 2):
+        got = np.asarray(submission.label_states(P, np.array([3]), 0.1, k))
+        np.testing.assert_array_equal(got, reference.label_states(P, np.array([3]), 0.1, k),
+                                      err_msg=f"held actions, lookahead={k}")
+    assert got[0] == UNSAFE, (
+        "lookahead 2: state 0 is not in U, but holding either action reaches U within 2 steps "
+        "with 1 - epsilon (0.2 + 0.7, up to rounding): every action has q >= 1 - epsilon - "
+        "TOL, so it is unsafe")
+    default = np.asarray(submission.label_states(P, np.array([3]), 0.1))
+    np.testing.assert_array_equal(default, reference.label_states(P, np.array([3]), 0.1, 1),
+                                  err_msg="label_states without a lookahead: the default is 1")
+    P, hazards = thresholds()
+    got = np.asarray(submission.label_states(P, hazards, 0.3, 1))
+    np.testing.assert_array_equal(got, [2, 2, 2, 0, 1, 0, 2], err_msg=(
+        "epsilon = 0.3, lookahead 1: state 3's action 0 reaches U with 0.1 + 0.2, epsilon up "
+        "to rounding (not above epsilon + TOL): safe; state 4's with 0.31: critical"))
+    got = np.asarray(submission.label_states(P, hazards, 0.1, 1))
+    np.testing.assert_array_equal(got, reference.label_states(P, hazards, 0.1, 1),
+                                  err_msg="epsilon = 0.1, lookahead 1")
 
 
 @pytest.mark.points(1)

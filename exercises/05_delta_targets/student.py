@@ -3,7 +3,8 @@
 The network does not predict the next state s' itself but the change s' - s, together with
 the reward r and the cost c: s' = s + f_theta(s, a) (eq. 5). Inputs and targets are
 standardised column by column with statistics of the *training* part only.
-Fill in the four functions.
+Fill in the four functions; none of them may change the arrays it is given (standardise
+into new arrays, not in place).
 
 Run `pytest exercises/05_delta_targets` to grade this file.
 """

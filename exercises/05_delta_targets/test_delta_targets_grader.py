@@ -5,6 +5,8 @@ properties that matter: training statistics only, a zero-variance guard, eq. 5 i
 import numpy as np
 import pytest
 
+from course_lib.grading.checks import call_unchanged
+
 S, A, N = 4, 2, 60
 
 
@@ -27,7 +29,7 @@ def split(n, seed):
 def test_inputs_and_delta_targets(submission, reference):
     for seed in range(3):
         data = transitions(seed)
-        x, y = submission.make_inputs_targets(*data)
+        x, y = call_unchanged(submission.make_inputs_targets, *data)
         x, y = np.asarray(x), np.asarray(y)
         assert x.shape == (N, S + A), f"x: shape {x.shape}, expected {(N, S + A)} = [N, S + A]"
         assert y.shape == (N, S + 2), f"y: shape {y.shape}, expected {(N, S + 2)} = [N, S + 2]"
@@ -44,8 +46,13 @@ def test_fit_standardizer_with_constant_columns(submission, reference):
     data = rng.normal(size=(40, 5)) * [1.0, 3.0, 1.0, 1.0, 0.2] + [0.0, 1.0, 0.0, 0.0, 7.0]
     data[:, 2] = 3.5                                  # a constant column
     data[:, 3] = 1.0 + 1e-9 * rng.normal(size=40)    # constant up to rounding
-    mean, std = (np.asarray(v) for v in submission.fit_standardizer(data))
+    mean, std = (np.asarray(v) for v in call_unchanged(submission.fit_standardizer, data))
     assert mean.shape == (5,) and std.shape == (5,), "expected [D] each"
+    near = np.stack([np.tile([-1.0, 1.0], 20) * s for s in (0.5e-6, 2e-6, 1e-3)], axis=1)
+    _, near_std = (np.asarray(v) for v in submission.fit_standardizer(near + 4.0))
+    np.testing.assert_allclose(near_std, [1.0, 2e-6, 1e-3], rtol=1e-4, err_msg=(
+        "columns with std 5e-7, 2e-6 and 1e-3 either side of MIN_STD = 1e-6: below it the "
+        "std is replaced by 1.0, above it the std is kept"))
     ref_mean, ref_std = reference.fit_standardizer(data)
     np.testing.assert_allclose(mean, ref_mean, rtol=1e-5, atol=1e-6, err_msg="mean")
     np.testing.assert_allclose(std, ref_std, rtol=1e-5, atol=1e-6, err_msg=(
@@ -60,7 +67,7 @@ def test_statistics_come_from_the_training_rows(submission, reference):
     train_idx, test_idx = split(N, 5)
     x[test_idx] += 10.0                              # test data unlike the training data
     y[test_idx] *= 3.0
-    *_, stats = submission.standardized_split(x, y, train_idx, test_idx)
+    *_, stats = call_unchanged(submission.standardized_split, x, y, train_idx, test_idx)
     *_, ref_stats = reference.standardized_split(x, y, train_idx, test_idx)
     for key in ("x_mean", "x_std", "y_mean", "y_std"):
         assert key in stats, f"stats has no {key!r}"
@@ -88,7 +95,7 @@ def test_predict_next_state_matches_reference(submission, reference):
     states = rng.normal(size=(30, S))
     z = rng.normal(size=(30, S + 2))
     y_mean, y_std = rng.normal(size=S + 2), rng.uniform(0.1, 2.0, size=S + 2)
-    got = submission.predict_next_state(states, z, y_mean, y_std)
+    got = call_unchanged(submission.predict_next_state, states, z, y_mean, y_std)
     ref = reference.predict_next_state(states, z, y_mean, y_std)
     for name, g, r in zip(("next_states", "rewards", "costs"), got, ref, strict=True):
         assert np.shape(g) == np.shape(r), f"{name}: shape {np.shape(g)}, expected {np.shape(r)}"

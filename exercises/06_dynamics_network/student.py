@@ -5,6 +5,8 @@ standardised (delta s, r, c); the thesis uses 3 hidden layers of 500 ReLU units,
 with Adam on the mean squared error in mini-batches of 128. Fill in the class and the
 function.
 
+``train_epoch`` changes the network's weights (that is its job) but not ``x`` or ``y``.
+
 Run `pytest exercises/06_dynamics_network` to grade this file.
 """
 

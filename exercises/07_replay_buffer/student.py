@@ -13,7 +13,10 @@ import numpy as np
 
 class ReplayBuffer:
     """Transitions (s, a, s', r, c) of every iteration so far, oldest first, at most
-    ``capacity`` rows: once full, the oldest rows make room for the newest."""
+    ``capacity`` rows: once full, the oldest rows make room for the newest.
+
+    The buffer's data is its own: it stores copies of the arrays it is given and hands out
+    copies, so a caller that later changes either kind of array does not change the buffer."""
 
     def __init__(self, state_dim: int, action_dim: int, capacity: int):
         raise NotImplementedError("ReplayBuffer.__init__")
@@ -23,7 +26,8 @@ class ReplayBuffer:
 
         Hint (thesis 3.4, Algorithm 4): append to what is there, do not replace it. If more
         than ``capacity`` rows would be held, drop the oldest ones (a single iteration larger
-        than the capacity keeps only its newest ``capacity`` rows).
+        than the capacity keeps only its newest ``capacity`` rows; exactly ``capacity`` rows
+        are all kept). Store copies: the caller may reuse its arrays for the next iteration.
         """
         raise NotImplementedError("ReplayBuffer.add_iteration")
 
@@ -32,7 +36,8 @@ class ReplayBuffer:
         raise NotImplementedError("ReplayBuffer.__len__")
 
     def arrays(self):
-        """(states, actions, next_states, rewards, costs), every row held, oldest first."""
+        """(states, actions, next_states, rewards, costs), every row held, oldest first, as
+        new arrays (changing them must not change the buffer)."""
         raise NotImplementedError("ReplayBuffer.arrays")
 
 

@@ -8,6 +8,8 @@ import math
 import numpy as np
 import pytest
 
+from course_lib.grading.checks import call_kept, put, scribble
+
 S, A = 3, 2
 NAMES = ("states", "actions", "next_states", "rewards", "costs")
 
@@ -34,7 +36,7 @@ def concat(parts):
     return tuple(np.concatenate([p[i] for p in parts]) for i in range(5))
 
 
-@pytest.mark.points(3)
+@pytest.mark.points(2)
 def test_buffer_keeps_every_iteration(submission, reference):
     rng = np.random.default_rng(0)
     buffer = submission.ReplayBuffer(S, A, 1000)
@@ -43,6 +45,26 @@ def test_buffer_keeps_every_iteration(submission, reference):
         parts.append(iteration(rng, T))
         buffer.add_iteration(*parts[-1])
         assert_holds(buffer, concat(parts), f"after iteration {k} (Algorithm 4 keeps them all)")
+
+
+@pytest.mark.points(1)
+def test_buffer_keeps_copies(submission, reference):
+    """What the buffer holds is its own: a later change to the arrays the caller passed in,
+    or to the arrays arrays() handed out, does not reach it."""
+    rng = np.random.default_rng(3)
+    buffer = submission.ReplayBuffer(S, A, 100)
+    first, second = iteration(rng, 5), iteration(rng, 4)
+    kept = put(submission, *first)                    # the caller's arrays, on its side
+    buffer.add_iteration(*kept)
+    for array in kept:
+        scribble(array)                               # the caller reuses its arrays
+    assert_holds(buffer, first, "after the caller changed the arrays it had added (keep "
+                                "copies, not the caller's arrays)")
+    buffer.add_iteration(*second)
+    handed_out = call_kept(buffer.arrays)
+    assert scribble(handed_out) == 5
+    assert_holds(buffer, concat([first, second]), "after the caller changed the arrays "
+                 "arrays() returned (hand out copies)")
 
 
 @pytest.mark.points(2)
@@ -56,6 +78,15 @@ def test_buffer_capacity_drops_the_oldest(submission, reference):
     assert_holds(buffer, tuple(x[-10:] for x in both), "capacity 10 after 6 + 6 rows")
     buffer.add_iteration(*big)
     assert_holds(buffer, tuple(x[-10:] for x in big), "capacity 10 after an iteration of 15")
+    exact = submission.ReplayBuffer(S, A, 10)
+    parts = [iteration(rng, 4), iteration(rng, 6)]
+    for part in parts:
+        exact.add_iteration(*part)
+    assert_holds(exact, concat(parts), "capacity 10 after 4 + 6 rows (exactly full: keep all)")
+    one_more = iteration(rng, 1)
+    exact.add_iteration(*one_more)
+    assert_holds(exact, tuple(x[1:] for x in concat([*parts, one_more])),
+                 "capacity 10 after 4 + 6 + 1 rows (the oldest row goes)")
 
 
 @pytest.mark.points(1)

@@ -23,7 +23,7 @@ class RecordingEnv:
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
-        self.observations = [np.array(obs)]
+        self.observations, self.seeds = [np.array(obs)], [*getattr(self, "seeds", []), seed]
         return obs, info
 
     def step(self, action):
@@ -77,6 +77,7 @@ def test_episode_matches_reference(submission, reference):
 def test_replans_every_step_from_the_new_observation(submission, reference):
     env, plan = RecordingEnv(make_env()), RecordingPlan(shooting_plan(make_env(), 2))
     _, _, n_steps = submission.mpc_episode(env, plan, 2, 30)
+    assert env.seeds == [2], f"env.reset called with seeds {env.seeds}, expected once with 2"
     assert len(plan.states) == len(env.actions) == int(n_steps), (
         f"{len(plan.states)} plans for {len(env.actions)} steps: plan again at every step")
     for t, (asked, seen) in enumerate(zip(plan.states, env.observations, strict=False)):
@@ -109,6 +110,9 @@ def test_stops_when_the_episode_ends(submission, reference):
     env = RecordingEnv(make_env())
     _, _, n = submission.mpc_episode(env, lambda obs: np.zeros((H, 2)), 0, 7)
     assert int(n) == len(env.actions) == 7, f"max_steps = 7; {len(env.actions)} steps ran"
+    env = RecordingEnv(make_env(max_episode_steps=400))
+    _, _, n = submission.mpc_episode(env, lambda obs: np.zeros((H, 2)), 0, 300)
+    assert int(n) == len(env.actions) == 300, f"max_steps = 300; {len(env.actions)} steps ran"
 
 
 @pytest.mark.points(1)
