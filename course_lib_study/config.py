@@ -26,8 +26,8 @@ from course_lib_study.model import COST_INPUTS, StudyModel, StudyModelConfig
 
 SHIELDS = ("off", "random", "mpc", "both")
 SHIELD_SOURCES = ("model", "simulator")
-COST_SOURCES = ("model", "lidar", "lidar_max")
-REWARD_SOURCES = ("model", "lidar", "lidar_route")
+COST_SOURCES = ("model", "lidar", "lidar_max", "pairs")
+REWARD_SOURCES = ("model", "lidar", "lidar_route", "pairs")
 LIDAR_HEADINGS = ("gyro", "magnetometer")
 LIDAR_DECODES = ("peaks", "interval", "cover")
 
@@ -95,6 +95,11 @@ class StudyLevers:
     reward_source: str = "model"      # model (the thesis), lidar, or lidar_route
     route_clearance: float = 0.0      # lidar_route: metres kept off the hazards
     lidar_heading: str = "gyro"       # the plan's heading: gyro (integrated) or magnetometer
+    # "pairs" as cost_source / reward_source: networks of (lidar_t, displacement t->t+k)
+    # fitted on the agent's own episodes after each fit (course_lib_study.pairs)
+    pair_epochs: int = 30             # epochs (the best on held-out episodes is kept)
+    pair_hidden_sizes: tuple = (128, 128)
+    pair_pos_weight: float = 1.0      # weight of the costly pairs in the cost net's loss
     # a value past the horizon (course_lib_study.value), fitted on the MPC episodes
     value_weight: float = 0.0         # w_r (0: no value, the thesis)
     cost_to_go_weight: float = 0.0    # w_c (0: no cost-to-go)
@@ -107,12 +112,13 @@ class StudyLevers:
 
     def __post_init__(self) -> None:
         for name, low in (("random_hold", 1), ("cost_lookahead", 0), ("onpolicy_repeat", 1),
-                          ("replan_every", 1), ("lidar_memory", 0), ("shield_lookahead", 1)):
+                          ("replan_every", 1), ("lidar_memory", 0), ("shield_lookahead", 1),
+                          ("pair_epochs", 1)):
             check_int(name, getattr(self, name), low)
         for name in ("separate_reward", "separate_cost", "cost_rotations", "lidar_graded"):
             check_bool(name, getattr(self, name))
         for name in ("cost_margin", "noise_beta", "lidar_margin", "route_clearance",
-                     "value_weight", "cost_to_go_weight"):
+                     "value_weight", "cost_to_go_weight", "pair_pos_weight"):
             check_number(name, getattr(self, name), 0)
         check_number("keep_elites", self.keep_elites, 0, 1)
         check_number("value_discount", self.value_discount, 0, 1, open_low=True, open_high=True)
@@ -130,6 +136,8 @@ class StudyLevers:
                              "lidar_decode 'interval' or 'cover'")
         _check_features("cost_features", self.cost_features)
         _check_features("value_features", self.value_features)
+        self.pair_hidden_sizes = tuple(check_ints("pair_hidden_sizes", self.pair_hidden_sizes,
+                                                  1, "a non-empty sequence of sizes >= 1"))
         if feature_names(self.cost_features) is not None and self.cost_input == "state_action":
             raise ValueError("cost_features: only used with cost_input='next_state' or "
                              "'state_features'; got cost_input='state_action'")
@@ -137,6 +145,10 @@ class StudyLevers:
     @property
     def uses_value(self) -> bool:
         return self.value_weight > 0 or self.cost_to_go_weight > 0
+
+    @property
+    def uses_pairs(self) -> bool:
+        return "pairs" in (self.cost_source, self.reward_source)
 
 
 @dataclass
@@ -206,9 +218,19 @@ class StudyConfig(RunConfig):
             cost_features=None if features is None else tuple(features),
             cost_rotations=s.cost_rotations, onpolicy_repeat=s.onpolicy_repeat)
 
+    def _model_class(self) -> type:
+        if self.study.uses_pairs:  # carries the pair networks in its checkpoint
+            from course_lib_study.pairs import PairModel
+
+            return PairModel
+        return StudyModel
+
     def make_model(self, state_dim: int, action_dim: int, env=None):
-        return StudyModel(state_dim, action_dim,
-                          self.model_config(getattr(env, "obs_layout", None)))
+        return self._model_class()(state_dim, action_dim,
+                                   self.model_config(getattr(env, "obs_layout", None)))
+
+    def load_model(self, path):
+        return self._model_class().load(path, device=self.device)
 
     def make_planner(self, model, env):
         from course_lib.planners import make_planner
@@ -217,8 +239,14 @@ class StudyConfig(RunConfig):
         s, kwargs = self.study, self.plan.planner_kwargs()
         if s.cost_margin:  # plan on a copy whose cost net sees hazards inflated
             model = model.with_cost_margin(s.cost_margin)
-        cost_fn = lidar.lidar_cost(self, env) if s.cost_source != "model" else None
-        reward_fn = lidar.lidar_reward(self, env, cost_fn) if s.reward_source != "model" else None
+        cost_fn = lidar.lidar_cost(self, env) if s.cost_source in ("lidar", "lidar_max") else None
+        reward_fn = (lidar.lidar_reward(self, env, cost_fn)
+                     if s.reward_source in ("lidar", "lidar_route") else None)
+        if s.uses_pairs:  # learned from pairs of the agent's own states
+            from course_lib_study.pairs import planner_fns
+
+            pair_cost, pair_reward = planner_fns(self, model)
+            cost_fn, reward_fn = pair_cost or cost_fn, pair_reward or reward_fn
         if s.uses_value and getattr(model, "value", None) is not None:
             reward_fn, cost_fn = value.with_terminal(model.value, self, reward_fn, cost_fn)
         kwargs.update(cost_fn=cost_fn, reward_fn=reward_fn)
@@ -261,7 +289,12 @@ class StudyConfig(RunConfig):
                       seed=self.seed)
 
     def after_fit(self, model, buffer, iteration: int, folder, env, log) -> None:
-        """With a value past the horizon, fit it on the MPC episodes so far."""
+        """Fit the pair networks on every episode so far and, with a value past the
+        horizon, the value on the MPC episodes so far."""
+        if self.study.uses_pairs:
+            from course_lib_study.pairs import fit_into as fit_pairs
+
+            fit_pairs(self, model, buffer, iteration, folder, env, log)
         if self.study.uses_value:
             from course_lib_study.value import fit_into
 
@@ -279,6 +312,22 @@ PRESETS: dict[str, dict] = {
         "separate_reward": True, "separate_cost": True, "hidden_sizes": (200, 200, 200),
         "lr": 1e-3, "epochs": 20, "random_episodes": 50, "iterations": 6,
         "episodes_per_iteration": 25, "eval_episodes": 10, "threads": 1,
+    },
+    # The planner's reward and cost learned from the agent's own data alone
+    # (course_lib_study.pairs, docs/learned.md). Learned: the dynamics model (the next
+    # observation), c(hazard lidar_t, displacement t->t+k) and R(goal lidar_t,
+    # displacement t->t+k), fitted after every fit on all pairs of every episode so far and
+    # validated on held-out whole episodes. Assumed: generic planar kinematics (a plan's
+    # displacement integrated from its predicted velocimeter and gyro) and the names of
+    # the observation's parts. Not used: the lidar's formula, the hazards' and the goal's
+    # size, the cost and reward rules, the task's geometry. The budget of the target:
+    # 50 random episodes, then 6 rounds of 25 MPC episodes (200,000 env steps).
+    "learned": {
+        "action_repeat": 4, "planner": "cem", "horizon": 10, "samples": 400,
+        "cem_iterations": 4, "elites": 40, "hidden_sizes": (200, 200, 200), "lr": 1e-3,
+        "epochs": 20, "test_split": "episodes", "random_hold": 4, "random_episodes": 50,
+        "iterations": 7, "episodes_per_iteration": 25, "eval_episodes": 10, "threads": 1,
+        "cost_source": "pairs", "reward_source": "pairs",
     },
 }
 
@@ -306,13 +355,14 @@ ENV_REFINEMENTS: dict[str, dict[str, dict]] = {
                                          "route_clearance": 0.1, "iterations": 1},
         "course_lib/SafePointGoal0-v0": {"horizon": 15},
     },
+    "learned": {"course_lib/SafePointGoal1-v0": {"horizon": 15}},  # the Point turns slowly
 }
 
 
 def make_config(preset: str = "fast", mode: str | None = None, base: dict | None = None,
                 **overrides) -> StudyConfig:
     """A `StudyConfig` from a core preset (``thesis``, ``fast``) or the study's ``best``
-    (with its per-env refinements), as `course_lib.mpc.make_config` makes one."""
+    or ``learned`` (with their per-env refinements), as `course_lib.mpc.make_config` makes one."""
     from course_lib.mpc.config import PRESETS as CORE
 
     return preset_values(StudyConfig, {**CORE, **PRESETS}, preset, mode, base,

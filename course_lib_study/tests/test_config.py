@@ -176,7 +176,7 @@ def test_the_best_preset_is_the_old_flat_one_field_by_field(env_id, mode):
     for name, value in expected.items():
         assert config.get(name) == value, (name, config.get(name), value)
     # the preset lives in the study; the core keeps its own two
-    assert set(CORE_PRESETS) == {"thesis", "fast"} and set(PRESETS) == {"best"}
+    assert set(CORE_PRESETS) == {"thesis", "fast"} and set(PRESETS) == {"best", "learned"}
     assert {**PRESETS["best"], **ENV_REFINEMENTS["best"].get(env_id, {})} == {
         **OLD_BEST, **OLD_REFINEMENTS.get(env_id, {})}
 
