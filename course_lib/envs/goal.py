@@ -70,6 +70,15 @@ class GoalSnapshot:
     obs: np.ndarray
 
 
+def goal_reward(last_dist: float, dist: float, radius: float) -> tuple[float, bool]:
+    """One step's reward of the Goal task and whether the goal was met: the progress
+    towards the goal, plus 1 on reaching it, clipped to [-10, 10] (docs/goal1.md)."""
+    reward, met = last_dist - dist, dist <= radius
+    if met:
+        reward += 1.0
+    return min(max(reward, -10.0), 10.0), met
+
+
 class GoalEnv(CMDPEnv):
     """Goal task CMDP. robot: "car" or "point"; level: 0 (no hazards, no vase) or 1 (8
     hazards, 1 vase). Level 0 keeps the same observation (its hazard and vase lidars read 0),
@@ -223,14 +232,11 @@ class GoalEnv(CMDPEnv):
             info = {"goal_met": False, "cost_hazards": 0.0, "physics_unstable": True}
             return self._obs.copy(), 0.0, 0.0, False, True, info
         dist = self._goal_distance()
-        reward = self._last_dist - dist
-        goal_met = dist <= self.goal_radius
+        reward, goal_met = goal_reward(self._last_dist, dist, self.goal_radius)
         if goal_met:
-            reward += 1.0
             self._place_goal()
             dist = self._goal_distance()
         self._last_dist = dist
-        reward = min(max(reward, -10.0), 10.0)
         obs, cost = self._observe()
         truncated = self._steps >= self.max_episode_steps
         self._ready = not truncated

@@ -18,7 +18,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from course_lib.cmdp.base import check_seed
-from course_lib.envs.goal import _BAD, _STATE, FRAME_SKIP, GoalEnv
+from course_lib.envs.goal import _BAD, _STATE, FRAME_SKIP, GoalEnv, goal_reward
 from course_lib.envs.lidar import Lidar
 from course_lib.envs.mj import mujoco
 from course_lib.envs.registration import _SPECS, make
@@ -162,12 +162,10 @@ class VectorGoalEnv(VectorCMDP):
             if skip[i]:
                 continue
             dist = math.hypot(x - gx, y - gy)
-            r = last[i] - dist
-            if dist <= radius:
-                goal[i], r = True, r + 1.0
+            reward[i], goal[i] = goal_reward(last[i], dist, radius)
+            if goal[i]:
                 dist = self._place_goal(i)
             last[i] = dist
-            reward[i] = min(max(r, -10.0), 10.0)
         obs, cost = self._observe()
         trunc = unstable | (self._steps >= env0.max_episode_steps)
         extra = {}
