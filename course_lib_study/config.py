@@ -28,6 +28,7 @@ SHIELDS = ("off", "random", "mpc", "both")
 SHIELD_SOURCES = ("model", "simulator")
 COST_SOURCES = ("model", "lidar", "lidar_max", "pairs")
 REWARD_SOURCES = ("model", "lidar", "lidar_route", "pairs")
+PAIR_NETS = ("mlp", "set")
 LIDAR_HEADINGS = ("gyro", "magnetometer")
 LIDAR_DECODES = ("peaks", "interval", "cover")
 
@@ -98,8 +99,10 @@ class StudyLevers:
     # "pairs" as cost_source / reward_source: networks of (lidar_t, displacement t->t+k)
     # fitted on the agent's own episodes after each fit (course_lib_study.pairs)
     pair_epochs: int = 30             # epochs (the best on held-out episodes is kept)
-    pair_hidden_sizes: tuple = (128, 128)
+    pair_hidden_sizes: tuple = (128, 128)  # of the plain networks (the reward's always)
     pair_pos_weight: float = 1.0      # weight of the costly pairs in the cost net's loss
+    pair_net: str = "mlp"             # the cost net: mlp (plain) or set (shared per bin)
+    pair_set_width: int = 32          # the width of the set net's layers
     # a value past the horizon (course_lib_study.value), fitted on the MPC episodes
     value_weight: float = 0.0         # w_r (0: no value, the thesis)
     cost_to_go_weight: float = 0.0    # w_c (0: no cost-to-go)
@@ -113,7 +116,7 @@ class StudyLevers:
     def __post_init__(self) -> None:
         for name, low in (("random_hold", 1), ("cost_lookahead", 0), ("onpolicy_repeat", 1),
                           ("replan_every", 1), ("lidar_memory", 0), ("shield_lookahead", 1),
-                          ("pair_epochs", 1)):
+                          ("pair_epochs", 1), ("pair_set_width", 1)):
             check_int(name, getattr(self, name), low)
         for name in ("separate_reward", "separate_cost", "cost_rotations", "lidar_graded"):
             check_bool(name, getattr(self, name))
@@ -124,7 +127,8 @@ class StudyLevers:
         check_number("value_discount", self.value_discount, 0, 1, open_low=True, open_high=True)
         for name, choices in (("cost_source", COST_SOURCES), ("reward_source", REWARD_SOURCES),
                               ("lidar_heading", LIDAR_HEADINGS), ("lidar_decode", LIDAR_DECODES),
-                              ("shield", SHIELDS), ("shield_source", SHIELD_SOURCES)):
+                              ("shield", SHIELDS), ("shield_source", SHIELD_SOURCES),
+                              ("pair_net", PAIR_NETS)):
             check_choice(name, getattr(self, name), choices)
         check_choice("cost_input", self.cost_input, COST_INPUTS)
         if self.cost_margin and self.cost_input != "next_state":
@@ -327,7 +331,7 @@ PRESETS: dict[str, dict] = {
         "cem_iterations": 4, "elites": 40, "hidden_sizes": (200, 200, 200), "lr": 1e-3,
         "epochs": 20, "test_split": "episodes", "random_hold": 4, "random_episodes": 50,
         "iterations": 7, "episodes_per_iteration": 25, "eval_episodes": 10, "threads": 1,
-        "cost_source": "pairs", "reward_source": "pairs",
+        "cost_source": "pairs", "reward_source": "pairs", "pair_net": "set",
     },
 }
 

@@ -30,6 +30,10 @@ FORK_FIXED = ("env_id", "env_kwargs", "seed", "action_repeat", "obs_nearest",
 FORK_REFIT = ("hidden_sizes", "activation", "separate_reward", "separate_cost", "cost_head",
               "cost_input", "cost_features", "cost_rotations", "cost_lookahead",
               "ensemble_size")
+# ... and these shape the pair networks (course_lib_study.pairs): a fork that changes them
+# refits the pair networks of ``iteration`` on the copied data, as the loop would have.
+PAIR_SETTINGS = ("pair_net", "pair_set_width", "pair_hidden_sizes", "pair_epochs",
+                 "pair_pos_weight")
 
 
 def fork(source, out, iteration: int | None = None, *, refit: bool = False,
@@ -48,7 +52,9 @@ def fork(source, out, iteration: int | None = None, *, refit: bool = False,
     resuming plays them again with the new model on the same episode seeds; the later
     fits warm-start from it as usual. When the new settings plan with a value past the
     horizon and the checkpoint has none (or one of another discount or features), one is
-    fitted on the copied MPC episodes, as the loop would have after that iteration's fit.
+    fitted on the copied MPC episodes, as the loop would have after that iteration's fit;
+    the same for the pair networks when the new settings plan with them and change
+    `PAIR_SETTINGS` (or the source had none).
     ``out/fork.json`` records the source, the iteration, the changes and ``refit``. A fork
     with no changes continues exactly as resuming ``source`` would."""
     check_bool("refit", refit)
@@ -121,6 +127,15 @@ def fork(source, out, iteration: int | None = None, *, refit: bool = False,
                 model.save(folder.checkpoint_path(iteration))
                 atomic_write_json(folder.path / "curves" / f"value_{iteration:03d}.json",
                                   scores)
+    changed = [k for k in PAIR_SETTINGS if new.get(k) != config.get(k)]
+    if new.study.uses_pairs and (changed or not config.study.uses_pairs):
+        from course_lib_study.pairs import fit_into as fit_pairs
+
+        model = new.load_model(folder.checkpoint_path(iteration))
+        buffer = folder_buffer(folder, model.state_dim, model.action_dim,
+                               capacity=new.loop.buffer_capacity)
+        fit_pairs(new, model, buffer, iteration, folder, new.make_env())
+        model.save(folder.checkpoint_path(iteration))
     Session(folder, new, None)  # reads and checks every copied file before the fork exists
     folder.write_progress(folder.rows())
     atomic_write_json(folder.path / "fork.json",

@@ -20,6 +20,12 @@ lidars is read off the env's ``obs_layout`` by name. Nothing else is given: not 
 lidar's formula, not the hazards' or goal's size, not the cost or reward rule, not the
 task's geometry (`course_lib_study.lidar` is never used).
 
+**The cost network** is either a plain MLP on the readings and the displacement or
+(``net="set"``, the ``learned`` preset) `SetNet`, one small network shared by the
+lidar's entries, each with a learned embedding of its index, pooled by their maximum: what
+a hazard in one bin teaches, every bin learns (docs/learned.md has the measurements). The
+reward network is always the plain one.
+
 **Validation** is by whole episodes: a fifth of the episodes are held out (with all their
 pairs), each network keeps the weights of its epoch with the lowest held-out loss, and
 the scores are measured there: recall and precision of the costly pairs (a label of at
@@ -29,6 +35,8 @@ reward sums.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import torch
@@ -97,13 +105,76 @@ def make_pairs(data, obs_layout: dict, dt: float, span: int) -> dict:
     return pairs
 
 
+class FlatNet(nn.Module):
+    """The plain network of (reading, displacement): one MLP on their standardised
+    concatenation."""
+
+    def __init__(self, n_entries: int, hidden_sizes, generator):
+        super().__init__()
+        self.net = DynamicsNet(n_entries + 2, 1, hidden_sizes, "relu")
+        self.net.reset_parameters("default", generator)
+        self.scaler = Standardizer(n_entries + 2)
+
+    def fit_scale(self, reading: np.ndarray, disp: np.ndarray) -> None:
+        self.scaler.fit(np.concatenate((reading, disp), -1))
+
+    def forward(self, reading: torch.Tensor, disp: torch.Tensor) -> torch.Tensor:
+        x = torch.cat((reading.expand(*disp.shape[:-1], reading.shape[-1]), disp), -1)
+        return self.net(self.scaler.transform(x))[..., 0]
+
+
+class SetNet(nn.Module):
+    """A network of a reading made of n entries of one kind (the bins of one lidar) and a
+    displacement d: g(max_i f(r_i, e_i, d)). One small network f sees every entry r_i with
+    a learned embedding e_i of its index (which entry it is: where the entries point is
+    not given, it is learned) and the displacement; the entries' features are pooled by
+    their maximum (the most telling entry decides, as one hazard is enough to cost) and g
+    maps the pooled features to the output. Sharing f makes every entry's data teach all
+    of them, where a plain MLP has to learn each entry's reading on its own."""
+
+    def __init__(self, n_entries: int, hidden: int, generator, embed: int = 8):
+        super().__init__()
+        self.embed = nn.Parameter(torch.randn(n_entries, embed, generator=generator) * 0.5)
+        self.entry = nn.Linear(1 + embed, hidden)      # f's first layer, split in two
+        self.move = nn.Linear(2, hidden, bias=False)   # parts: the entry's, the move's
+        self.f = nn.Sequential(nn.ReLU(), nn.Linear(hidden, hidden))
+        self.g = nn.Sequential(nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
+                               nn.Linear(hidden, 1))
+        for layer in (self.entry, self.move, self.f[1], self.g[1], self.g[3]):
+            bound = 1.0 / math.sqrt(layer.in_features)
+            with torch.no_grad():
+                layer.weight.uniform_(-bound, bound, generator=generator)
+                if layer.bias is not None:
+                    layer.bias.uniform_(-bound, bound, generator=generator)
+        self.reading_scaler, self.disp_scaler = Standardizer(1), Standardizer(2)
+
+    def fit_scale(self, reading: np.ndarray, disp: np.ndarray) -> None:
+        self.reading_scaler.fit(reading.reshape(-1, 1))  # one scale for all entries
+        self.disp_scaler.fit(disp)
+
+    def forward(self, reading: torch.Tensor, disp: torch.Tensor) -> torch.Tensor:
+        """``reading [*R, n]`` and ``disp [*D, 2]``, batch shapes that broadcast. A plan's
+        one start reading ``[n]`` against all its displacements costs one pass of the
+        entries, and its displacements go through in chunks that stay in the cache."""
+        r = self.reading_scaler.transform(reading[..., None])                # [*R, n, 1]
+        e = self.embed.expand(*r.shape[:-1], self.embed.shape[-1])
+        entries = self.entry(torch.cat((r, e), -1))                          # [*R, n, h]
+        move = self.move(self.disp_scaler.transform(disp))                   # [*D, h]
+        if reading.ndim > 1 or torch.is_grad_enabled():
+            return self.g(self.f(entries + move[..., None, :]).amax(-2))[..., 0]
+        out = [self.g(self.f(entries + m[:, None, :]).amax(-2))[:, 0]
+               for m in move.reshape(-1, move.shape[-1]).split(256)]
+        return torch.cat(out).reshape(disp.shape[:-1])
+
+
 class PairCritic(nn.Module):
     """c(hazard lidar_t, displacement) and R(goal lidar_t, displacement): two networks
     (see the module). ``cost_scale`` is the most cost one decision can carry (its env
     steps, the action repeat): the cost net predicts the share of them that cost."""
 
     def __init__(self, obs_layout: dict, dt: float, span: int, cost_scale: float = 1.0,
-                 hidden_sizes=(128, 128), seed: int = 0, pos_weight: float = 1.0):
+                 hidden_sizes=(128, 128), seed: int = 0, pos_weight: float = 1.0,
+                 net: str = "mlp", set_width: int = 32):
         super().__init__()
         layout = {k: v if isinstance(v, slice) else slice(*v) for k, v in obs_layout.items()}
         self.vel, self.gyro = _kinematics(layout)
@@ -111,23 +182,27 @@ class PairCritic(nn.Module):
         self.layout = {k: [v.start, v.stop] for k, v in layout.items()}
         self.dt, self.span, self.cost_scale = float(dt), int(span), float(cost_scale)
         self.hidden_sizes, self.seed = tuple(int(h) for h in hidden_sizes), int(seed)
-        self.pos_weight = float(pos_weight)
+        self.pos_weight, self.net, self.set_width = float(pos_weight), net, int(set_width)
+        if net not in ("mlp", "set"):
+            raise ValueError(f"net: got {net!r}, expected 'mlp' or 'set'")
         g = torch.Generator().manual_seed(self.seed)
-        self.nets, self.scalers = nn.ModuleDict(), nn.ModuleDict()
-        for name, idx in self.lidar.items():
-            self.nets[name] = DynamicsNet(len(idx) + 2, 1, self.hidden_sizes, "relu")
-            self.nets[name].reset_parameters("default", g)
-            self.scalers[name] = Standardizer(len(idx) + 2)
+        n_cost, n_reward = len(self.lidar["cost"]), len(self.lidar["reward"])
+        # the cost net as chosen; the reward's goal lidar sees one object, which the plain
+        # network reads as well as the shared one (docs/learned.md)
+        self.nets = nn.ModuleDict({
+            "cost": (SetNet(n_cost, self.set_width, g) if net == "set"
+                     else FlatNet(n_cost, self.hidden_sizes, g)),
+            "reward": FlatNet(n_reward, self.hidden_sizes, g)})
         self.target_scaler = Standardizer(1)  # of the reward sums
 
     def settings(self) -> dict:
         return {"obs_layout": self.layout, "dt": self.dt, "span": self.span,
                 "cost_scale": self.cost_scale, "hidden_sizes": list(self.hidden_sizes),
-                "seed": self.seed, "pos_weight": self.pos_weight}
+                "seed": self.seed, "pos_weight": self.pos_weight, "net": self.net,
+                "set_width": self.set_width}
 
     def _raw(self, name: str, lidar: torch.Tensor, disp: torch.Tensor) -> torch.Tensor:
-        x = torch.cat((lidar.expand(*disp.shape[:-1], lidar.shape[-1]), disp), -1)
-        return self.nets[name](self.scalers[name].transform(x))[..., 0]
+        return self.nets[name](lidar, disp)
 
     def displacements(self, states: torch.Tensor) -> torch.Tensor:
         """The planar displacements ``[..., H, 2]`` of predicted states ``[..., H+1, S]``."""
@@ -154,8 +229,6 @@ class PairCritic(nn.Module):
             test_fraction: float = 0.2) -> dict:
         """Fit both networks on the pairs of ``data`` (`Transitions`), a fifth of the
         episodes held out; returns the held-out scores (see the module)."""
-        from course_lib.models.training import train_epoch
-
         pairs = make_pairs(data, {k: slice(*v) for k, v in self.layout.items()}, self.dt,
                            self.span)
         train = train_mask(pairs, data.episodes, test_fraction, self.seed)
@@ -169,26 +242,30 @@ class PairCritic(nn.Module):
                       p, t, pos_weight=pw, reduction="none"),
                   "reward": lambda p, t: (p - t).square()}
         gen = torch.Generator().manual_seed(self.seed * 7919 + 3)
-        tr, te = torch.from_numpy(train), torch.from_numpy(~train)
-        scores, preds = {"n_train": int(train.sum()), "n_test": int((~train).sum())}, {}
+        tr, te = np.flatnonzero(train), np.flatnonzero(~train)
+        scores, preds = {"n_train": len(tr), "n_test": len(te)}, {}
         for name, idx in self.lidar.items():
-            lidar = np.asarray(data.states[:, idx])[pairs["rows"]]
-            x = torch.cat((torch.from_numpy(lidar), disp), -1)
-            self.scalers[name].fit(x[tr].numpy())
-            z = self.scalers[name].transform(x)
-            net, target = self.nets[name], y[name][:, None]
+            lidar = torch.from_numpy(np.asarray(data.states[:, idx])[pairs["rows"]])
+            net, target, loss = self.nets[name], y[name], losses[name]
+            net.fit_scale(lidar[tr].numpy(), disp[tr].numpy())
             opt = torch.optim.Adam(net.parameters(), lr=lr)
             best, best_state = np.inf, None
             for _ in range(epochs):
-                train_epoch(net, opt, z[tr], target[tr], batch_size, gen, losses[name])
+                net.train()
+                order = torch.from_numpy(tr)[torch.randperm(len(tr), generator=gen)]
+                for batch in order.split(batch_size):
+                    opt.zero_grad()
+                    loss(net(lidar[batch], disp[batch]), target[batch]).mean().backward()
+                    opt.step()
+                net.eval()
                 with torch.no_grad():
-                    loss = float(losses[name](net(z[te]), target[te]).mean())
-                if loss < best:
-                    best, best_state = loss, {k: v.clone() for k, v in net.state_dict().items()}
+                    out = torch.cat([net(lidar[b], disp[b]) for b in
+                                     torch.from_numpy(te).split(8192)])
+                held_out = float(loss(out, target[te]).mean())
+                if held_out < best:
+                    best, preds[name] = held_out, out
+                    best_state = {k: v.clone() for k, v in net.state_dict().items()}
             net.load_state_dict(best_state)
-            net.eval()
-            with torch.no_grad():
-                preds[name] = net(z[te])[:, 0]
             scores[f"{name}_test_loss"] = best
         scores.update(held_out_scores(pairs, ~train, preds, self))
         return scores
@@ -250,7 +327,8 @@ def fit_into(config, model, buffer, iteration: int, folder, env, log=None) -> di
     s, repeat = config.study, config.loop.action_repeat
     critic = PairCritic(env.obs_layout, env.dt * repeat, config.plan.horizon,
                         cost_scale=repeat, hidden_sizes=s.pair_hidden_sizes,
-                        seed=config.seed * 1000 + iteration, pos_weight=s.pair_pos_weight)
+                        seed=config.seed * 1000 + iteration, pos_weight=s.pair_pos_weight,
+                        net=s.pair_net, set_width=s.pair_set_width)
     scores = critic.fit(buffer.arrays(), epochs=s.pair_epochs)
     model.pairs = critic.to(model.device)
     atomic_write_json(folder.path / "curves" / f"pairs_{iteration:03d}.json", scores)

@@ -124,7 +124,7 @@ def test_pairs_are_held_out_by_whole_episodes():
 def test_the_learned_preset_assumes_no_sensor_model():
     config = make_config("learned", mode="interactive", env_id=CAR)
     s = config.study
-    assert (s.cost_source, s.reward_source) == ("pairs", "pairs")
+    assert (s.cost_source, s.reward_source, s.pair_net) == ("pairs", "pairs", "set")
     assert (s.obs_nearest, s.cost_input, s.cost_margin, s.lidar_margin) == (
         None, "state_action", 0.0, 0.0)
     assert config.model.test_split == "episodes"
@@ -190,3 +190,89 @@ def test_the_learned_planner_scores_plans_with_the_pair_networks(learned_run):
     assert bool(((costs >= 0) & (costs <= config.loop.action_repeat)).all())
     rewards = planner.reward_fn(state, states, None)
     assert torch.allclose(rewards, torch.zeros_like(rewards), atol=1e-6)  # no motion, no gain
+
+
+def _ring_world(n: int, seed: int):
+    """Readings of 8 entries, each the strength (1 at the robot, 0 at 2 m) of an object in
+    its own direction (unknown to the network), displacements within 0.6 m, and whether the
+    displaced robot is within 0.25 m of an object: a small version of the hazard lidar's
+    question."""
+    rng = np.random.default_rng(seed)
+    angles = np.arange(8) * (2 * np.pi / 8) + 0.3
+    reading = np.where(rng.random((n, 8)) < 0.3, rng.uniform(0.5, 1.0, (n, 8)), 0.0)
+    dist = (1 - reading) * 2.0
+    objects = np.stack((np.cos(angles) * dist, np.sin(angles) * dist), -1)   # [n, 8, 2]
+    disp = rng.uniform(-0.6, 0.6, (n, 2))
+    near = (np.linalg.norm(objects - disp[:, None], axis=-1) < 0.25) & (reading > 0)
+    return (torch.tensor(reading, dtype=torch.float32), torch.tensor(disp, dtype=torch.float32),
+            torch.tensor(near.any(-1), dtype=torch.float32))
+
+
+def _flags_of(net, seed: int = 1):
+    """Train ``net`` on the ring world (10 epochs) and return its (recall, precision) on
+    fresh readings."""
+    torch.manual_seed(0)
+    reading, disp, label = _ring_world(40_000, seed)
+    net.fit_scale(reading.numpy(), disp.numpy())
+    opt = torch.optim.Adam(net.parameters(), lr=1e-2)
+    gen = torch.Generator().manual_seed(2)
+    for _ in range(10):
+        for b in torch.randperm(len(label), generator=gen).split(256):
+            opt.zero_grad()
+            torch.nn.functional.binary_cross_entropy_with_logits(
+                net(reading[b], disp[b]), label[b]).backward()
+            opt.step()
+    reading, disp, label = _ring_world(5_000, seed + 8)
+    with torch.no_grad():
+        flagged = net(reading, disp) > 0
+    hit = label.bool()
+    return float(flagged[hit].float().mean()), float(hit[flagged].float().mean())
+
+
+def test_the_set_net_learns_where_each_entry_points():
+    """SetNet is told nothing of the entries' directions; trained on a world where each
+    entry sees an object in its own direction, it flags the displacements that reach an
+    object on fresh readings, better than the plain network on the same budget."""
+    from course_lib_study.pairs import FlatNet, SetNet
+
+    g = torch.Generator().manual_seed(0)
+    shared = _flags_of(SetNet(8, 32, g))
+    plain = _flags_of(FlatNet(8, (128, 128), g))
+    assert shared[0] > 0.7 and shared[1] > 0.85, shared
+    assert sum(shared) > sum(plain) + 0.3, (shared, plain)
+
+
+def test_the_set_net_scores_a_plan_in_chunks_as_it_scores_a_batch():
+    from course_lib_study.pairs import SetNet
+
+    net = SetNet(16, 8, torch.Generator().manual_seed(0)).eval()
+    net.fit_scale(np.random.default_rng(0).random((50, 16)),
+                  np.random.default_rng(1).normal(size=(50, 2)))
+    start, disp = torch.rand(16), torch.randn(700, 3, 2)     # 2100 displacements: 9 chunks
+    with torch.no_grad():
+        chunked = net(start, disp)
+    batched = net(start.expand(700, 3, 16), disp).detach()
+    assert chunked.shape == (700, 3)
+    assert torch.allclose(chunked, batched, atol=1e-6)
+
+
+def test_pair_net_settings_are_checked():
+    with pytest.raises(ValueError, match="pair_set_width: got 0"):
+        make_config("learned", env_id=CAR, pair_set_width=0)
+    with pytest.raises(ValueError, match="pair_net: got 'deep'"):
+        make_config("learned", env_id=CAR, pair_net="deep")
+
+
+def test_a_fork_that_changes_the_pair_nets_refits_them(learned_run, tmp_path):
+    from course_lib.mpc.runfolder import RunFolder
+    from course_lib_study.fork import fork
+
+    config, result = learned_run
+    other = "mlp" if config.study.pair_net == "set" else "set"
+    out = fork(result.folder, tmp_path / "fork", 1, pair_net=other, pair_hidden_sizes=(16, 16))
+    folder = RunFolder.open(out)
+    forked = config.load_model(folder.checkpoint_path(1)).pairs
+    assert (forked.net, forked.hidden_sizes) == (other, (16, 16))
+    assert config.load_model(RunFolder.open(result.folder).checkpoint_path(1)).pairs.net == \
+        config.study.pair_net                                   # the source is untouched
+    assert json.loads((out / "curves" / "pairs_001.json").read_text())["n_train"] > 0
