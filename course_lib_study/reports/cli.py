@@ -1,10 +1,11 @@
-"""``python -m course_lib_study page``: rebuild docs/results.md and its figures from the
-committed run folders under docs/runs/ (nothing is rerun).
+"""``python -m course_lib_study page``: rebuild docs/results.md, its figures and
+docs/runs/study/targets.json (the presets against the target, as data) from the committed
+run folders under docs/runs/ (nothing is rerun).
 
 ::
 
-    python -m course_lib_study page                           # rewrite the page and figures
-    python -m course_lib_study page --check                   # exit 1 if the page is stale
+    python -m course_lib_study page                           # rewrite page, figures, targets
+    python -m course_lib_study page --check                   # exit 1 if page or targets stale
     python -m course_lib_study page --collect runs/results    # copy finished runs in first
     python -m course_lib_study page --collect-study runs/study
 """
@@ -24,7 +25,9 @@ def cmd_page(args) -> int:
         collect,
         page_commands,
         page_differences,
+        page_targets,
         page_text,
+        targets_differences,
     )
 
     docs = Path(args.root) / "docs"
@@ -39,31 +42,39 @@ def cmd_page(args) -> int:
                              "--collect-study")
         with tempfile.TemporaryDirectory() as tmp:  # the figures, not compared
             text = page_text(runs, out, figures, page_commands(), save_figures_in=tmp)
-        diff = page_differences(out, text)
-        if diff:
-            print("\n".join(diff))
-            print(f"{out}: out of date with {runs}; rebuild it with "
-                  "python -m course_lib_study page")
-            return 1
-        print(f"{out}: up to date with {runs} (the line naming the commit aside)")
-        return 0
+        stale = 0
+        targets = page_targets(runs)
+        for path, diff in ((out, page_differences(out, text)),
+                           (targets and targets[0], targets_differences(runs))):
+            if diff:
+                print("\n".join(diff))
+                print(f"{path}: out of date with {runs}; rebuild it with "
+                      "python -m course_lib_study page")
+                stale = 1
+        if not stale:
+            print(f"{out}: up to date with {runs} (the line naming the commit aside)"
+                  + (f"; {targets[0]}: up to date" if targets else ""))
+        return stale
     if args.collect:
         collect(args.collect, runs)
     if args.collect_study:
         collect(args.collect_study, runs / "study")
     print(f"wrote {build_page(runs, out, figures, commands=page_commands())}")
+    if (targets := page_targets(runs)) is not None:
+        print(f"wrote {targets[0]}")
     return 0
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "page", help="rebuild docs/results.md from the committed runs",
-        description="Rebuild docs/results.md and its figures from the run folders under "
-                    "docs/runs/, without rerunning anything; --check only compares.")
+        description="Rebuild docs/results.md, its figures and docs/runs/study/targets.json "
+                    "from the run folders under docs/runs/, without rerunning anything; "
+                    "--check only compares.")
     p.add_argument("--check", action="store_true",
-                   help="write nothing: rebuild the page in memory and exit 1, showing the "
-                        "difference, if it is not what the committed page says (the line "
-                        "naming the commit aside; the figures are not compared)")
+                   help="write nothing: rebuild the page and targets.json in memory and "
+                        "exit 1, showing the difference, if either is not what is committed "
+                        "(the line naming the commit aside; the figures are not compared)")
     p.add_argument("--collect", default=None, metavar="DIR",
                    help="copy the small files of the finished runs in DIR into the runs "
                         "folder first")

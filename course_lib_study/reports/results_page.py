@@ -3,13 +3,16 @@
 The page is generated: its table, ratios and figures come from the runs in ``runs_dir``
 (``car_<planner>_s<seed>``, ``car_rs_alg3_s<seed>``, ``trpo_s<seed>`` and
 ``lr_sweep.json``; the study's under ``study/``, `course_lib_study.reports.study_page`),
-and it records the commit and the commands that made them. `collect` copies the small
-files of finished runs (config, progress, curves, summary; not checkpoints) into
-docs/runs/. ``python -m course_lib_study page`` (`course_lib_study.reports.cli`) runs it.
+and it records the commit and the commands that made them. Beside the study's runs it
+writes ``study/targets.json``: the presets against the target as data (`page_targets`).
+`collect` copies the small files of finished runs (config, progress, curves, summary; not
+checkpoints) into docs/runs/. ``python -m course_lib_study page`` (`course_lib_study.reports.cli`) runs it.
 """
 
 from __future__ import annotations
 
+import difflib
+import json
 import os
 import re
 import shutil
@@ -19,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from course_lib.mpc.plots import plot_learning_curves
-from course_lib.mpc.runfolder import atomic_write_text
+from course_lib.mpc.runfolder import atomic_write_json, atomic_write_text
 from course_lib_study.reports.results import (
     fig_lr_sweep,
     fig_mpc_vs_trpo,
@@ -33,7 +36,7 @@ from course_lib_study.reports.results import (
     trpo_window,
 )
 from course_lib_study.reports.runs import flat_settings, run_config
-from course_lib_study.reports.study_page import study_section
+from course_lib_study.reports.study_page import study_section, study_targets
 
 PLANNER_NAMES = {"rs": "MPC-RS", "cem": "MPC-CEM", "rce": "MPC robust CEM"}
 KEEP = ("config.json", "progress.csv", "summary.json", "evaluation.json", "fork.json",
@@ -44,6 +47,8 @@ COMMAND_SCRIPTS = ("results.toml", "study.toml")
 # The line of the page that names the commit it was built at (the one line that may
 # differ between two builds of the same runs).
 COMMIT_MARK = "at commit `"
+# The presets against the target as data, beside the study's runs (RUNS/study/).
+TARGETS = "targets.json"
 
 
 def collect(src_root, dst_root) -> list[Path]:
@@ -70,6 +75,11 @@ def _runs(root: Path, pattern: str) -> list[Path]:
                   if p.is_dir() and rx.fullmatch(p.name) and (p / "progress.csv").exists())
 
 
+def _probes(root: Path) -> list[Path]:
+    """The finished probe runs beside the page's (the study section reads them too)."""
+    return [r for r in _runs(root, r"probe_.+") if (r / "summary.json").exists()]
+
+
 def _commit(where: Path) -> str:
     """The short commit of the repository that holds ``where`` ("unknown" outside one)."""
     while not where.exists():
@@ -89,10 +99,46 @@ def page_commands(scripts_dir=SCRIPTS) -> str:
 
 
 def build_page(runs_dir, out_md, figures_dir, commands: str = "") -> Path:
-    """Write the results page from the runs in ``runs_dir``; returns its path."""
+    """Write the results page from the runs in ``runs_dir``, and the study's targets.json
+    where there is a study (`page_targets`); returns the page's path."""
     out_md = Path(out_md)
-    atomic_write_text(out_md, page_text(runs_dir, out_md, figures_dir, commands))
+    text = page_text(runs_dir, out_md, figures_dir, commands)
+    targets = page_targets(runs_dir)
+    atomic_write_text(out_md, text)
+    if targets is not None:
+        atomic_write_json(*targets)
     return out_md
+
+
+def page_targets(runs_dir) -> tuple[Path, dict] | None:
+    """RUNS/study/targets.json's path and content: one row per preset and env against the
+    target (`course_lib_study.reports.target.target_rows`) from the runs the page's study
+    section reads; None when ``runs_dir`` has no study folder."""
+    root = Path(runs_dir)
+    if not (root / "study").is_dir():
+        return None
+    rows = study_targets(root / "study", baseline_runs=_probes(root))
+    return root / "study" / TARGETS, {
+        "about": "The presets against the study's target, from the committed runs; "
+                 "written by python -m course_lib_study page (do not edit).",
+        "rows": rows}
+
+
+def targets_differences(runs_dir) -> list[str]:
+    """A unified diff of the committed targets.json against what the runs give (empty
+    when they agree or there is no study)."""
+    found = page_targets(runs_dir)
+    if found is None:
+        return []
+    path, new = found
+    old = path.read_text() if path.exists() else ""
+    try:
+        same = json.loads(old) == json.loads(json.dumps(new))
+    except json.JSONDecodeError:
+        same = False
+    return [] if same else list(difflib.unified_diff(
+        old.splitlines(), json.dumps(new, indent=2, sort_keys=True).splitlines(), str(path),
+        "rebuilt", lineterm=""))
 
 
 def page_text(runs_dir, page, figures_dir, commands: str = "", *,
@@ -134,7 +180,7 @@ def page_text(runs_dir, page, figures_dir, commands: str = "", *,
               "",
               results_table(methods, random_runs=all_mpc), ""]
     parts += _target_lines(methods, all_mpc)
-    probes = [r for r in _runs(root, r"probe_.+") if (r / "summary.json").exists()]
+    probes = _probes(root)
     if probes:
         parts += ["### Probes beyond the presets (the study's levers; single seeds)", "",
                   _probe_table(probes), ""]
@@ -258,8 +304,6 @@ def _figures(methods, trpo, alg3, root: Path, figure) -> list[str]:
 def page_differences(page, text: str) -> list[str]:
     """A unified diff of the page ``page`` against ``text``, less the line that names the
     commit (empty when they agree)."""
-    import difflib
-
     def lines(t):
         return [x for x in t.splitlines() if COMMIT_MARK not in x]
 
@@ -268,5 +312,5 @@ def page_differences(page, text: str) -> list[str]:
                                      lineterm=""))
 
 
-__all__ = ["build_page", "collect", "page_commands", "page_differences", "page_text",
-           "random_episodes"]
+__all__ = ["build_page", "collect", "page_commands", "page_differences", "page_targets",
+           "page_text", "random_episodes", "targets_differences"]

@@ -5,8 +5,9 @@ Inputs, all under ``docs/runs/study/`` (copied there by ``python -m course_lib_s
 
 * run folders (config.json, progress.csv, curves, and evaluation.json when the final
   model was evaluated again): the closed-loop rows, one per evaluated iteration
-  (`course_lib_study.reports.closed_loop`), and the ``best`` preset against the target
-  (`course_lib_study.reports.target`);
+  (`course_lib_study.reports.closed_loop`), and the ``best`` and ``learned`` presets
+  against the target (`course_lib_study.reports.target`; the same numbers as data in
+  ``targets.json``, `study_targets`, written beside the runs by the page command);
 * ``levers*.jsonl`` (the lever steps of ``sweeps/study.toml``): planner settings over
   the same fixed models of several training seeds, many episodes each
   (`course_lib_study.reports.levers`);
@@ -32,7 +33,19 @@ from course_lib_study.reports.closed_loop import (
 from course_lib_study.reports.levers import LEVER_GROUPS, lever_rows
 from course_lib_study.reports.probes import probe_lines
 from course_lib_study.reports.runs import continued_from, fork_record
-from course_lib_study.reports.target import TARGET_RETURN, target_lines
+from course_lib_study.reports.target import TARGET_RETURN, target_lines, target_rows
+
+
+def study_runs(study: Path, baseline_runs: list[Path] = ()) -> list[Path]:
+    """The runs the study section reads: ``baseline_runs`` (the page's probes), then
+    every run folder in ``study``."""
+    return [*baseline_runs, *sorted(p for p in Path(study).iterdir()
+                                    if (p / "progress.csv").exists())]
+
+
+def study_targets(study: Path, baseline_runs: list[Path] = ()) -> list[dict]:
+    """`target_rows` of the runs the section reads (``targets.json``)."""
+    return target_rows(study_runs(study, baseline_runs))
 
 
 def study_section(study: Path, baseline_runs: list[Path] = ()) -> list[str]:
@@ -40,8 +53,7 @@ def study_section(study: Path, baseline_runs: list[Path] = ()) -> list[str]:
     study = Path(study)
     if not study.is_dir():
         return []
-    runs = sorted(p for p in study.iterdir() if (p / "progress.csv").exists())
-    runs = [*baseline_runs, *runs]
+    runs = study_runs(study, baseline_runs)
     parts = ["## The study: what it takes to solve Goal1 safely", "",
              "The closed-loop rows and the single-model probes are one training seed each, so "
              "read differences of a few goals or a few dozen cost as noise; the planner-lever "
@@ -65,5 +77,5 @@ def study_section(study: Path, baseline_runs: list[Path] = ()) -> list[str]:
 
 
 __all__ = ["LEVER_GROUPS", "SHOWN", "TARGET_RETURN", "closed_loop_rows", "continued_from",
-           "fork_record", "lever_rows", "paired_rows", "settings", "study_section",
-           "target_lines"]
+           "fork_record", "lever_rows", "paired_rows", "settings", "study_runs",
+           "study_section", "study_targets", "target_lines", "target_rows"]
