@@ -4,7 +4,10 @@ For each robot: chunks of env steps (random actions) alternate with chunks of ba
 ``mujoco.mj_step(model, data, nstep=10)`` on the env's own model and data with the same
 actions; each side's time is the median over its chunks, and the ratio physics-only / env
 time is what the env's own work (action check, the forward pass that reads the sensors,
-lidars, reward, cost) leaves of the physics' speed. Then the same for N copies at once:
+lidars, reward, cost) leaves of the physics' speed. The floor stays MuJoCo's default
+``mj_step``, sensors included, although the env's own physics steps skip the sensors (it
+reads only those of its final forward pass, and sensors never act on the dynamics): that
+saving is the env's, as are its other ones. Then the same for N copies at once:
 `make_vector` (physics on MuJoCo's thread pool, the rest batched) on 1 and on 2 threads,
 and Gymnasium's AsyncVectorEnv with one process per core, each against as many bare copies
 stepped in a loop, and 2 threads against 1 directly. Wall time and this process's CPU

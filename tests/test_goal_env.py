@@ -12,6 +12,7 @@ from gymnasium.utils.env_checker import check_env
 import course_lib
 from course_lib.envs.goal import GoalEnv
 from course_lib.envs.layout import KEEPOUT
+from course_lib.envs.mj import mujoco
 
 GOAL_IDS = [i for i in course_lib.ENV_IDS if "Goal" in i]
 
@@ -252,6 +253,39 @@ def test_physics_blow_up_truncates_instead_of_crashing():
     obs, reward, cost, terminated, truncated, info = env.step([0.0, 0.0])
     assert truncated and not terminated and info["physics_unstable"]
     assert np.isfinite(obs).all()
+
+
+@pytest.mark.parametrize("env_id", ["course_lib/SafeCarGoal1-v0", "course_lib/SafePointGoal1-v0"])
+def test_step_leaves_current_sensors_and_the_model_flags(env_id):
+    # The physics steps of a step skip the sensors and the last forward pass computes them:
+    # env.data holds those of the state reached, as a fresh mj_forward gives them, and the
+    # model's flags come back as they were, also when the physics fails or a callback raises.
+    env = course_lib.make(env_id)
+    env.reset(seed=3)
+    flags, fresh = env.model.opt.disableflags, mujoco.MjData(env.model)
+    state = np.empty(mujoco.mj_stateSize(env.model, mujoco.mjtState.mjSTATE_INTEGRATION))
+    for action in np.random.default_rng(0).uniform(-1, 1, (30, 2)):
+        env.step(action)
+        assert env.model.opt.disableflags == flags
+    mujoco.mj_getState(env.model, env.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+    mujoco.mj_setState(env.model, fresh, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+    mujoco.mj_forward(env.model, fresh)
+    assert np.array_equal(env.data.sensordata, fresh.sensordata)
+    assert np.array_equal(env.data.xpos, fresh.xpos)
+
+    def boom(model, data):
+        raise RuntimeError("boom")
+    mujoco.set_mjcb_control(boom)
+    try:
+        with pytest.raises(RuntimeError, match="boom"):
+            env.step(np.zeros(2))
+    finally:
+        mujoco.set_mjcb_control(None)
+    assert env.model.opt.disableflags == flags
+    env.reset(seed=3)
+    env.data.qvel[0] = 1e12
+    assert env.step(np.zeros(2))[5]["physics_unstable"]
+    assert env.model.opt.disableflags == flags
 
 
 def test_reset_is_fast_and_moves_bodies_only():

@@ -6,7 +6,9 @@ written, `reference_lidar`; fresh arrays; named sensors). With ``lag=True`` it r
 ``mj_forward``; tests/data/goal_trajectories.npz holds that older env's numbers (the command
 that made them is in tests/data/make_goal_trajectories.py). So: reference(lag=True) ==
 recorded env, and env == reference(lag=False), both bit for bit, and the physics (qpos,
-qvel) is the recorded one either way.
+qvel) is the recorded one either way. pyproject.toml pins mujoco to the recording's version;
+on a CPU where numpy's arctan2 rounds differently from the recording machine's (no AVX-512)
+the recorded lidar entries are compared to rounding instead (see ARCTAN2_AS_RECORDED).
 """
 
 from __future__ import annotations
@@ -28,6 +30,14 @@ sys.path.insert(0, str(DATA))
 from make_goal_trajectories import SEED, record, script  # noqa: E402
 
 KEYS = ("obs", "reward", "cost", "goal_met", "qpos", "qvel", "goal")
+# numpy computes arctan2 (the lidars' angles) with its own AVX-512 code where the CPU has it,
+# as the machine that recorded the numbers did, and with the C library's elsewhere; the two
+# differ in the last bit for some inputs, such as these three (with the recording's results).
+_Y, _X = np.array([1.8951213247291925, -1.946066276384646, -2.254300341002616]), np.array(
+    [-0.7219349798287813, 2.496790859695632, -2.5572687830877956])
+_ANGLES = [float.fromhex(h) for h in ("0x1.ef4cf323065aap+0", "-0x1.52fad558aed26p-1",
+                                      "-0x1.35a45a2b747dcp+1")]
+ARCTAN2_AS_RECORDED = np.array_equal(np.arctan2(_Y, _X), _ANGLES)
 
 
 def reference_lidar(objects_xy, robot_pos, robot_xmat, group_sizes, n_bins=N_BINS,
@@ -123,9 +133,10 @@ class ReferenceEnv:
 @pytest.fixture(scope="module")
 def recorded():
     data = np.load(DATA / "goal_trajectories.npz")
-    if str(data["mujoco_version"]) != mujoco.__version__:
-        pytest.skip(f"recorded with mujoco {data['mujoco_version']}, this is "
-                    f"{mujoco.__version__}: physics need not agree to the last bit")
+    # pyproject.toml pins mujoco to the version the numbers were recorded with.
+    assert str(data["mujoco_version"]) == mujoco.__version__, (
+        f"recorded with mujoco {data['mujoco_version']}, this is {mujoco.__version__}: "
+        "install the pinned version")
     return data
 
 
@@ -138,8 +149,12 @@ def _assert_same(a: dict, b: dict, keys=KEYS):
 @pytest.mark.parametrize("robot", ["car", "point"])
 def test_reference_with_lag_is_the_recorded_env(robot, recorded):
     env = ReferenceEnv(f"course_lib/Safe{robot.capitalize()}Goal1-v0", lag=True)
-    got = record(env, script(robot))
-    _assert_same(got, {k: recorded[f"{robot}_{k}"] for k in KEYS})
+    got, want = record(env, script(robot)), {k: recorded[f"{robot}_{k}"] for k in KEYS}
+    if not ARCTAN2_AS_RECORDED:  # all else to the last bit; the lidars to rounding
+        lidar = env.obs_layout["goal_lidar"].start
+        np.testing.assert_allclose(got["obs"][:, lidar:], want["obs"][:, lidar:], atol=1e-12)
+        got["obs"], want["obs"] = got["obs"][:, :lidar], want["obs"][:, :lidar]
+    _assert_same(got, want)
 
 
 @pytest.mark.parametrize("robot", ["car", "point"])

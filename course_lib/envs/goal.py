@@ -32,9 +32,11 @@ HAZARD_RADIUS = 0.2
 FRAME_SKIP = 10  # physics steps per env step
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 _VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
+_NO_SENSORS = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 # MuJoCo's own instability checks; on any of them it resets the state and counts a warning.
 _BAD = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                               mujoco.mjtWarning.mjWARN_BADQACC))
+assert _BAD == tuple(range(_BAD[0], _BAD[0] + 3))  # adjacent: one slice of the counts
 
 
 _GL_FAILURE: list[str] = []  # why this process could not make an OpenGL context, once known
@@ -111,14 +113,17 @@ class GoalEnv(CMDPEnv):
         self._goal = np.zeros(2)
         self._hazards = np.zeros((self.n_hazards, 2))
         self._hazard_list: list = []  # the same, as Python floats for the cost check
-        self._objects = np.zeros((1 + self.n_hazards + self.n_vases, 2))
+        # The lidar's objects, a row of x and a row of y: goal, hazards, vases.
+        self._objects = np.zeros((2, 1 + self.n_hazards + self.n_vases))
         self._obs = np.zeros(self._n_obs)
-        self._lidar = Lidar((1, self.n_hazards, self.n_vases), self._obs[None], self._lidar_start,
-                            self._objects[None], self._robot_xpos[None], self._robot_xmat3[None])
+        lidar = Lidar((1, self.n_hazards, self.n_vases), self._obs[None], self._lidar_start,
+                      self._objects[None], self._robot_xpos[None], self._robot_xmat3[None],
+                      upright=self.robot.upright)
         self._action_shape = self.action_space.shape
-        d = self.data  # views into MjData, which never moves
-        self._warnings, self._qpos, self._ctrl = d.warning.number, d.qpos, d.ctrl
-        self._sensordata = d.sensordata
+        d = self.data  # views into MjData (and MjModel), which never move
+        self._bad, self._qpos, self._ctrl = d.warning.number[_BAD[0]:_BAD[0] + 3], d.qpos, d.ctrl
+        self._opt = self.model.opt
+        self._fill_obs = self._observer(self._obs, d.sensordata, d.qpos, self._objects, lidar)
         self._last_dist, self._steps, self._ready = 0.0, 0, False
         self._renderer = None
 
@@ -131,20 +136,18 @@ class GoalEnv(CMDPEnv):
         self._hazard_mocap = [m.body_mocapid[body(f"hazard{i}")] for i in range(self.n_hazards)]
         joint = lambda name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)  # noqa: E731
         self._vase_qadr = [m.jnt_qposadr[joint(f"vase{i}")] for i in range(self.n_vases)]
-        layout, start, self._sensor_slices = {}, 0, []
+        layout, start, self._n_plain_sensors, self._quat_sensors = {}, 0, 0, []
         for name, width in self.robot.sensors:
             sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, name)
             adr, dim = m.sensor_adr[sid], m.sensor_dim[sid]
             layout[name] = slice(start, start + width)
-            self._sensor_slices.append((slice(adr, adr + dim), layout[name], width != dim))
+            if width != dim:  # a ball joint's quaternion, observed as its rotation matrix
+                self._quat_sensors.append((slice(adr, adr + dim), layout[name]))
+            else:  # plain sensors come first and sit in sensordata in observation order
+                assert adr == start and not self._quat_sensors
+                self._n_plain_sensors = start + width
             start += width
         self._lidar_start = start
-        # Plain sensors come first and sit in sensordata in observation order.
-        plain = [dst for src, dst, is_quat in self._sensor_slices if not is_quat]
-        self._n_plain_sensors = plain[-1].stop if plain else 0
-        assert all(src.start == dst.start for src, dst, q in self._sensor_slices if not q)
-        self._quat_sensors = [(src, dst) for src, dst, is_quat in self._sensor_slices if is_quat]
-        assert all(dst.start >= self._n_plain_sensors for _, dst in self._quat_sensors)
         for i, kind in enumerate(("goal", "hazards", "vases")):
             layout[f"{kind}_lidar"] = slice(start + i * N_BINS, start + (i + 1) * N_BINS)
         self.obs_layout: dict[str, slice] = layout
@@ -152,7 +155,6 @@ class GoalEnv(CMDPEnv):
         self._robot_xpos = self.data.xpos[self._robot_body]  # views into MjData
         self._robot_xmat = self.data.xmat[self._robot_body]
         self._robot_xmat3 = self._robot_xmat.reshape(3, 3)  # a view as well
-        self._quat_mat = np.zeros(9)
 
     # -------------------------------------------------------------------- public state
     @property
@@ -212,21 +214,26 @@ class GoalEnv(CMDPEnv):
         if not self._ready:
             raise ValueError("step() called before reset() (or after the episode ended): "
                              "call reset() first")
-        m, d = self.model, self.data
+        m, d, opt = self.model, self.data, self._opt
         self._ctrl[:] = self._action(action)
-        w, (i, j, k) = self._warnings, _BAD
-        before = w[i] + w[j] + w[k]
-        # The last forward pass holds this state's position and velocity stages (free of
-        # ctrl): the first physics step redoes only the rest, bit for bit mj_step's result.
-        # (After changing env.data by hand, call mujoco.mj_forward before stepping.)
-        mujoco.mj_forwardSkip(m, d, _VEL, 1)
-        mujoco.mj_Euler(m, d)
-        mujoco.mj_step(m, d, FRAME_SKIP - 1)
-        # mj_step leaves the sensors and body poses of the state it started from; Safety Gym
-        # reads them after one more forward pass, at the state reached (docs/goal1.md).
+        before, flags = self._bad.tolist(), opt.disableflags
+        # Only the sensors of the state reached are read, so the physics steps skip theirs
+        # (sensors never act on the dynamics). The last forward pass holds this state's
+        # position and velocity stages (free of ctrl): the first physics step redoes only
+        # the rest, bit for bit mj_step's result. (After changing env.data by hand, call
+        # mujoco.mj_forward before stepping.)
+        opt.disableflags = flags | _NO_SENSORS
+        try:
+            mujoco.mj_forwardSkip(m, d, _VEL, 1)
+            mujoco.mj_Euler(m, d)
+            mujoco.mj_step(m, d, FRAME_SKIP - 1)
+        finally:
+            opt.disableflags = flags
+        # mj_step leaves the body poses of the state it started from; Safety Gym reads them
+        # and the sensors after one more forward pass, at the state reached (docs/goal1.md).
         mujoco.mj_forward(m, d)
         self._steps += 1
-        if w[i] + w[j] + w[k] != before or not math.isfinite(self._qpos.sum()):
+        if self._bad.tolist() != before or not math.isfinite(sum(self._qpos.tolist())):
             # MuJoCo reset the state itself; end the episode instead of crashing.
             self._ready = False
             info = {"goal_met": False, "cost_hazards": 0.0, "physics_unstable": True}
@@ -246,14 +253,14 @@ class GoalEnv(CMDPEnv):
         """`check_action`, with a fast path for an array of the right shape."""
         if type(action) is np.ndarray and action.shape == self._action_shape:
             values = action.tolist()
-            if all(math.isfinite(v) for v in values):
+            if math.isfinite(sum(values)):  # else check_action says which entry is bad
                 return [-1.0 if v < -1.0 else (1.0 if v > 1.0 else v) for v in values]
         return check_action(action, self._action_shape, -1.0, 1.0)
 
     # ----------------------------------------------------------------- pieces of a step
     def _goal_distance(self) -> float:
-        p = self._robot_xpos
-        return math.hypot(p[0] - self._goal[0], p[1] - self._goal[1])
+        (px, py, _), (gx, gy) = self._robot_xpos.tolist(), self._goal.tolist()
+        return math.hypot(px - gx, py - gy)
 
     def _place_goal(self) -> None:
         """Move the goal, keeping out of everything where it is now (robot included)."""
@@ -270,23 +277,13 @@ class GoalEnv(CMDPEnv):
     def _sync_objects(self) -> None:
         """Copy the goal and hazard positions into the lidar's object table (they move only
         at reset, restore and goal re-placement, so the step does not redo it)."""
-        self._objects[0] = self._goal
-        self._objects[1:1 + self.n_hazards] = self._hazards
+        self._objects[:, 0] = self._goal
+        self._objects[:, 1:1 + self.n_hazards] = self._hazards.T
         self._hazard_list = self._hazards.tolist()
 
     def _observe(self) -> tuple[np.ndarray, float]:
         """The observation (a new array) and the hazard cost, both at the current state."""
-        sd, obs = self._sensordata, self._obs
-        n_plain = self._n_plain_sensors
-        obs[:n_plain] = sd[:n_plain]  # sensors up to the first quaternion, in order
-        for src, dst in self._quat_sensors:
-            mujoco.mju_quat2Mat(self._quat_mat, sd[src])
-            obs[dst] = self._quat_mat
-        objects = self._objects  # goal and hazard rows are kept by _sync_objects
-        q = self._qpos
-        for i, adr in enumerate(self._vase_qadr):  # vases are pushed around: every step
-            objects[1 + self.n_hazards + i] = q[adr:adr + 2]
-        self._lidar()
+        self._fill_obs()
         px, py, _ = self._robot_xpos.tolist()
         r2, cost = self.hazard_radius ** 2, 0.0
         for hx, hy in self._hazard_list:
@@ -294,7 +291,29 @@ class GoalEnv(CMDPEnv):
             if dx * dx + dy * dy <= r2:
                 cost = 1.0
                 break
-        return obs.copy(), cost
+        return self._obs.copy(), cost
+
+    def _observer(self, obs, sensordata, qpos, objects, lidar):
+        """A function that writes into ``obs`` the observation of the state in ``sensordata``
+        and ``qpos``: of this env (1-D arrays) or of copies of it (a leading axis: the vector
+        env). ``lidar`` reads ``objects``, whose goal and hazard columns the caller keeps.
+        The arrays must stay where they are: the function holds views into them."""
+        n_plain, nh = self._n_plain_sensors, self.n_hazards
+        plain = obs[..., :n_plain], sensordata[..., :n_plain]  # the sensors before a quaternion
+        rows = zip(obs.reshape(-1, obs.shape[-1]), sensordata.reshape(-1, sensordata.shape[-1]),
+                   strict=True)
+        quats = [(o[dst], s[src]) for o, s in rows for src, dst in self._quat_sensors]
+        vases = [(objects[..., 1 + nh + i], qpos[..., adr:adr + 2])
+                 for i, adr in enumerate(self._vase_qadr)]  # pushed around: every step
+
+        def fill() -> None:
+            np.copyto(*plain)
+            for mat, quat in quats:
+                mujoco.mju_quat2Mat(mat, quat)
+            for dst, src in vases:
+                np.copyto(dst, src)
+            lidar()
+        return fill
 
     def _set_robot_pose(self, xy, yaw: float, forward_speed: float = 0.0) -> None:
         d, q = self.data, self.data.qpos

@@ -20,7 +20,7 @@ def pseudo_lidar(objects_xy: np.ndarray, robot_pos: np.ndarray, robot_xmat: np.n
     objects_xy ``[n, 2]`` world positions grouped contiguously (goal, then hazards, then
     vases); robot_pos: 3-D; robot_xmat: its 3x3 rotation (body to world)."""
     out = np.zeros((1, len(group_sizes) * n_bins))
-    objects = np.asarray(objects_xy, dtype=np.float64).reshape(1, -1, 2)
+    objects = np.asarray(objects_xy, dtype=np.float64).reshape(-1, 2).T[None].copy()
     Lidar(tuple(group_sizes), out, 0, objects, np.asarray(robot_pos, np.float64)[None],
           np.asarray(robot_xmat, np.float64)[None], n_bins=n_bins, max_dist=max_dist)()
     return out.reshape(len(group_sizes), n_bins)
@@ -28,63 +28,85 @@ def pseudo_lidar(objects_xy: np.ndarray, robot_pos: np.ndarray, robot_xmat: np.n
 
 class Lidar:
     """`pseudo_lidar` for N robots at once, bound to its arrays (the envs' lidars, every
-    step): ``objects [N, n, 2]``, ``robot_pos [N, 3]`` and ``robot_xmat [N, 3, 3]`` are read
-    at each call, which writes columns ``start:start + len(group_sizes) * n_bins`` of ``out``
-    (``[N, width]``, C-contiguous). Buffers and views are made once, here."""
+    step): ``objects [N, 2, n]`` (a row of x, a row of y), ``robot_pos [N, 3]`` and
+    ``robot_xmat [N, 3, 3]`` are read at each call, which writes columns
+    ``start:start + len(group_sizes) * n_bins`` of ``out`` (``[N, width]``, C-contiguous).
+    Buffers and views are made once, here, so that a call is a fixed run of numpy calls
+    whose operands have one shape or are 0-d: on arrays this small, numpy's cost is per call,
+    and broadcasting or Python scalars make a call about twice as dear. ``upright=True``
+    (a robot that cannot tilt: entries (2, 0) and (2, 1) of its rotation are exactly 0)
+    skips the term of the robot's height, which is then exactly 0."""
 
     def __init__(self, group_sizes: tuple[int, ...], out: np.ndarray, start: int,
                  objects: np.ndarray, robot_pos: np.ndarray, robot_xmat: np.ndarray, *,
-                 n_bins: int = N_BINS, max_dist: float = MAX_DIST):
+                 n_bins: int = N_BINS, max_dist: float = MAX_DIST, upright: bool = False):
         if out.ndim != 2 or not out.flags.c_contiguous:
             raise ValueError(f"out: got shape {out.shape}, expected a C-contiguous [N, width]")
-        N, n = out.shape[0], sum(group_sizes)
-        self._n, self.n_bins, self.max_dist = n, n_bins, max_dist
+        N, n, nb = out.shape[0], sum(group_sizes), n_bins
+        self._n, self.n_bins, self.max_dist, self.upright = n, n_bins, max_dist, upright
         self._region = out[:, start:start + len(group_sizes) * n_bins]
-        self._k, self._inv = n_bins / (2.0 * np.pi), 1.0 / max_dist
-        # Row b of _cols: bin b, the next and the previous bin (a bin index of n_bins is 0).
-        b = np.arange(n_bins + 1) % n_bins
-        self._cols = np.stack([b, (b + 1) % n_bins, (b - 1) % n_bins], axis=1)
-        group = np.repeat(np.arange(len(group_sizes)), group_sizes)
-        # Where each object's group starts in the flat out.
-        self._base = (np.arange(N)[:, None] * out.shape[1] + start + group * n_bins)[..., None]
         self._flat = out.reshape(-1)  # a view
-        self._objects, self._p2 = objects, robot_pos[:, None, :2]
-        self._m2, self._pz = robot_xmat[:, :2, :2], robot_pos[:, 2, None, None]
-        self._z2 = robot_xmat[:, None, 2, :2]
-        self._rel, self._ego, self._zc = np.zeros((N, n, 2)), np.zeros((N, n, 2)), np.zeros(
-            (N, 1, 2))
-        self._x, self._y = self._ego[..., 0], self._ego[..., 1]
+        self._k, self._nb = np.array(n_bins / (2.0 * np.pi)), np.array(float(n_bins))
+        self._one, self._zero = np.array(1.0), np.array(0.0)
+        self._max, self._inv = np.array(float(max_dist)), np.array(1.0 / max_dist)
+        # Object i of robot r in bin b reads column (r * n + i) * (nb + 1) + b of _table:
+        # the flat indices in out of the bin, the next and the previous bin, then the bin
+        # itself (the remainder can round up to nb, which is bin 0) as a float64's bits, which
+        # _bin reads as a float (a subtraction of floats is cheaper than one of mixed types).
+        b = np.arange(nb + 1)
+        group = np.repeat(np.arange(len(group_sizes)), group_sizes)
+        base = np.arange(N)[:, None] * out.shape[1] + start + group * nb
+        cols = np.stack([b % nb, (b + 1) % nb, (b - 1) % nb])
+        own = (b % nb).astype(np.float64).view(np.int64)
+        self._table = np.concatenate([base[None, :, :, None] + cols[:, None, None],
+                                      np.broadcast_to(own, (1, N, n, nb + 1))]).reshape(4, -1)
+        self._offset = (np.arange(N * n) * (nb + 1)).reshape(N, n)
+        self._ox, self._oy = objects[:, 0], objects[:, 1]
+        self._px, self._py, self._pz = (robot_pos[:, i:i + 1] for i in range(3))
+        self._m2, self._z2 = robot_xmat[:, :2, :2], robot_xmat[:, 2, :2]
+        rel, ego, self._zc = np.zeros((N, 2, n)), np.zeros((N, 2, n)), np.zeros((N, 2))
+        self._rel, self._ego = rel.transpose(0, 2, 1), ego.transpose(0, 2, 1)  # [N, n, 2]
+        self._rx, self._ry, self._ex, self._ey = rel[:, 0], rel[:, 1], ego[:, 0], ego[:, 1]
+        self._zx, self._zy = self._zc[:, 0:1], self._zc[:, 1:2]
         self._dist, self._angle = np.zeros((N, n)), np.zeros((N, n))
-        self._bins, self._at = np.zeros((N, n), np.intp), np.zeros((N, n, 3), np.intp)
-        self._bin0 = self._at[..., 0]
-        # The weights of the bin, the next and the previous one: 1, alias, 1 - alias.
-        self._w, self._vals = np.ones((N, n, 3)), np.zeros((N, n, 3))
-        self._alias, self._rest, self._s = self._w[..., 1], self._w[..., 2], self._dist[..., None]
-        if N == 1:  # the same arrays without the leading axis: numpy's calls cost less
-            for name in ("_objects", "_p2", "_m2", "_pz", "_z2", "_rel", "_ego", "_zc", "_x",
-                         "_y", "_dist", "_angle", "_bins", "_at", "_bin0", "_w", "_vals", "_alias",
-                         "_rest", "_s", "_base"):
-                setattr(self, name, getattr(self, name)[0])
+        self._bins, self._at = np.zeros((N, n), np.int64), np.zeros((4, N * n), np.int64)
+        self._flat_bins = self._bins.reshape(-1)
+        self._bin = self._at[3].view(np.float64).reshape(N, n)
+        # The values for the bin, the next and the previous one: s, alias * s, (1 - alias) * s,
+        # and where they go; flat (numpy's ufunc.at is quickest in 1-D).
+        vals = np.zeros((3, N, n))
+        self._s, self._alias, self._rest = vals
+        self._scatter, self._vals = self._at[:3].reshape(-1), vals.reshape(-1)
+        if N == 1:  # the same without the leading axis (0-d for one number): cheaper calls
+            for name, a in list(vars(self).items()):
+                if isinstance(a, np.ndarray) and a.ndim > 1 and a.shape[0] == 1:
+                    setattr(self, name, a[0].reshape(()) if a.shape == (1, 1) else a[0])
 
     def __call__(self) -> None:
         self._region.fill(0.0)
         if not self._n:
             return
-        rel, ego, dist, scaled = self._rel, self._ego, self._dist, self._angle
-        np.subtract(self._objects, self._p2, out=rel)
-        np.matmul(rel, self._m2, out=ego)
-        np.subtract(ego, np.multiply(self._pz, self._z2, out=self._zc), out=ego)
-        np.hypot(self._x, self._y, out=dist)
-        np.arctan2(self._y, self._x, out=scaled)
-        np.multiply(scaled, self._k, out=scaled)
-        np.remainder(scaled, self.n_bins, out=scaled)
-        np.copyto(self._bins, scaled, casting="unsafe")  # truncation, as astype
-        np.take(self._cols, self._bins, axis=0, out=self._at)
-        np.subtract(scaled, self._bin0, out=self._alias)
-        np.subtract(1.0, self._alias, out=self._rest)
-        np.subtract(self.max_dist, dist, out=dist)
-        np.maximum(dist, 0.0, out=dist)
-        np.multiply(dist, self._inv, out=dist)  # the strength
-        np.multiply(self._w, self._s, out=self._vals)
-        np.add(self._at, self._base, out=self._at)
-        np.maximum.at(self._flat, self._at, self._vals)  # readings are >= 0: max from 0
+        ex, ey, dist, angle, s, alias, rest = (self._ex, self._ey, self._dist, self._angle,
+                                               self._s, self._alias, self._rest)
+        np.subtract(self._ox, self._px, out=self._rx)  # the robot-frame position
+        np.subtract(self._oy, self._py, out=self._ry)
+        np.matmul(self._rel, self._m2, out=self._ego)
+        if not self.upright:  # the robot's height seen through its tilt
+            np.multiply(self._pz, self._z2, out=self._zc)
+            np.subtract(ex, self._zx, out=ex)
+            np.subtract(ey, self._zy, out=ey)
+        np.hypot(ex, ey, out=dist)
+        np.arctan2(ey, ex, out=angle)
+        np.multiply(angle, self._k, out=angle)
+        np.remainder(angle, self._nb, out=angle)  # the angle in bins, in [0, nb]
+        self._bins[...] = angle  # truncated, as astype
+        np.add(self._bins, self._offset, out=self._bins)
+        self._table.take(self._flat_bins, 1, self._at)
+        np.subtract(angle, self._bin, out=alias)
+        np.subtract(self._one, alias, out=rest)
+        np.subtract(self._max, dist, out=s)
+        np.maximum(s, self._zero, out=s)
+        np.multiply(s, self._inv, out=s)  # the strength
+        np.multiply(alias, s, out=alias)
+        np.multiply(rest, s, out=rest)
+        np.maximum.at(self._flat, self._scatter, self._vals)  # readings are >= 0: max from 0

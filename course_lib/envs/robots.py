@@ -90,6 +90,7 @@ class RobotSpec:
     sensors: tuple[tuple[str, int], ...]
     forward_axis: tuple[float, float, float]  # body-frame direction of forward motion
     wheel_radius: float = 0.0  # Car only: used to spin the wheels in `place_robot`
+    upright: bool = False  # whether the body can never tilt (its z axis stays vertical)
 
 
 CAR = RobotSpec(
@@ -104,7 +105,7 @@ POINT = RobotSpec(
     name="point", body_xml=_POINT_BODY, actuator_xml=_POINT_ACTUATORS, sensor_xml=_COMMON_SENSORS,
     timestep=0.002, density=1.0,
     sensors=(("accelerometer", 3), ("velocimeter", 3), ("gyro", 3), ("magnetometer", 3)),
-    forward_axis=(1.0, 0.0, 0.0),
+    forward_axis=(1.0, 0.0, 0.0), upright=True,  # slides on x and y, a hinge about z
 )
 
 ROBOTS = {"car": CAR, "point": POINT}

@@ -3,12 +3,15 @@
 `make_vector(env_id, n)` is a `gymnasium.vector.VectorEnv` (cost in ``infos["cost"]``,
 autoreset in the same step) giving to the last bit what Gymnasium's ``SyncVectorEnv`` over
 ``gymnasium.make(env_id)`` copies gives. A Goal env's physics runs for all copies in one
-`mujoco.batch` call on MuJoCo's threads, its observations, rewards and costs in numpy for
-all at once. `random_episodes` runs the learning loop's random episodes this way.
+`mujoco.batch` call on MuJoCo's threads (then one more for the final forward pass), its
+observations (by GoalEnv's own code), rewards and costs in numpy for all at once.
+`random_episodes` runs the learning loop's random episodes this way.
 """
 
 from __future__ import annotations
 
+import copy
+import importlib
 import math
 import os
 import time
@@ -18,16 +21,13 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from course_lib.cmdp.base import check_seed
-from course_lib.envs.goal import _BAD, _STATE, FRAME_SKIP, GoalEnv, goal_reward
+from course_lib.envs.goal import _BAD, _NO_SENSORS, _STATE, FRAME_SKIP, GoalEnv, goal_reward
 from course_lib.envs.lidar import Lidar
 from course_lib.envs.mj import mujoco
 from course_lib.envs.registration import _SPECS, make
 from course_lib.validation import check_int
 
-try:
-    from mujoco.batch import Batch
-except ImportError:  # mujoco before 4.2: make_vector steps Goal envs in a loop
-    Batch = None
+Batch = importlib.import_module("mujoco.batch").Batch  # after course_lib's import of mujoco
 _ACC = int(mujoco.mjtStage.mjSTAGE_ACC)
 
 
@@ -105,7 +105,7 @@ class VectorCMDP(VectorEnv):
 
 
 class VectorGoalEnv(VectorCMDP):
-    """Goal envs whose physics runs in one `mujoco.batch.Batch` call on ``nthread``
+    """Goal envs whose physics runs in `mujoco.batch.Batch` calls on ``nthread``
     threads (default: one per core, at most one per env) and whose observations, lidars,
     rewards and costs are computed for all copies at once. ``envs[i]`` keeps copy i's random
     stream and layout and runs its resets; its own MjData is not kept current."""
@@ -118,27 +118,30 @@ class VectorGoalEnv(VectorCMDP):
         nthread = min(n, os.cpu_count() or 1) if nthread is None else check_int(
             "nthread", nthread, 1)
         self._batch = b = Batch(env.model, nsim=n, nthread=nthread)
+        # The physics steps run on a copy without sensors; only the last forward pass's are
+        # read (as in GoalEnv.step).
+        self._no_sensors = copy.copy(env.model)
+        self._no_sensors.opt.disableflags |= _NO_SENSORS
         rb, nh = env._robot_body, env.n_hazards
         self._ctrl, self._mocap, self._qpos = b.bind("ctrl"), b.bind("mocap_pos"), b.bind("qpos")
-        self._sensordata, xpos, xmat = b.bind("sensordata"), b.bind("xpos"), b.bind("xmat")
+        xpos, xmat = b.bind("xpos"), b.bind("xmat")
         self._pos, self._pos_x, self._pos_y = xpos[:, rb], xpos[:, rb, 0], xpos[:, rb, 1]
-        self._objects = np.zeros((n, 1 + nh + env.n_vases, 2))
-        self._hazards = self._objects[:, 1:1 + nh]
+        self._objects = np.zeros((n, 2, 1 + nh + env.n_vases))  # as GoalEnv's, per copy
+        self._hazards = self._objects[:, :, 1:1 + nh]
         self._last_dist, self._steps, self._goal_xy = [0.0] * n, np.zeros(n, int), [None] * n
-        # The counts of MuJoCo's instability warnings (adjacent; (lastinfo, number) pairs).
-        bad = sorted(_BAD)
-        assert bad == list(range(bad[0], bad[-1] + 1))
-        self._bad = b.warning[:, bad[0]:bad[-1] + 1, 1]
+        # The counts of MuJoCo's instability warnings ((lastinfo, number) pairs).
+        self._bad = b.warning[:, _BAD[0]:_BAD[0] + 3, 1]
         self._next = np.zeros((n, env._n_obs))
-        self._lidar = Lidar((1, nh, env.n_vases), self._next, env._lidar_start, self._objects,
-                            self._pos, xmat[:, rb].reshape(n, 3, 3))
-        self._quat_mat = np.zeros(9)
+        lidar = Lidar((1, nh, env.n_vases), self._next, env._lidar_start, self._objects,
+                      self._pos, xmat[:, rb].reshape(n, 3, 3), upright=env.robot.upright)
+        self._fill_obs = env._observer(self._next, b.bind("sensordata"), self._qpos,
+                                      self._objects, lidar)
 
     def _reset_one(self, i: int, seed, options):
         env = self.envs[i]
         obs, info = env.reset(seed=seed, options=options)
         mujoco.mj_getState(env.model, env.data, self._batch.state[i], _STATE)
-        self._objects[i, :1 + env.n_hazards] = env._objects[:1 + env.n_hazards]
+        self._objects[i, :, :1 + env.n_hazards] = env._objects[:, :1 + env.n_hazards]
         self._last_dist[i], self._steps[i] = env._last_dist, 0
         self._goal_xy[i] = env._goal.tolist()
         return obs, info
@@ -149,8 +152,13 @@ class VectorGoalEnv(VectorCMDP):
         if not np.isfinite(actions).all():
             raise ValueError(f"actions: got non-finite values {actions.tolist()}")
         np.clip(actions, -1.0, 1.0, out=self._ctrl)
-        before = self._bad.sum(1)
-        self._batch.step(nstep=FRAME_SKIP, stage=_ACC)
+        before, b = self._bad.sum(1), self._batch
+        b.set_models(self._no_sensors)
+        try:
+            b.step(nstep=FRAME_SKIP)
+        finally:
+            b.set_models(None)
+        b.forward(stage=_ACC)  # the sensors and body poses of the state reached
         self._steps += 1
         unstable = np.zeros(n, bool)
         if self._bad.sum() != before.sum() or not math.isfinite(self._qpos.sum()):
@@ -179,30 +187,21 @@ class VectorGoalEnv(VectorCMDP):
         env.data.qpos[:] = self._qpos[i]
         env._robot_xpos[:] = self._pos[i]
         env._place_goal()
-        self._objects[i, 0] = self._mocap[i, env._goal_mocap, :2] = env._goal
+        self._objects[i, :, 0] = self._mocap[i, env._goal_mocap, :2] = env._goal
         self._goal_xy[i] = env._goal.tolist()
         return env._goal_distance()
 
     def _observe(self):
-        env, obs, sd = self.envs[0], self._next, self._sensordata
-        n_plain = env._n_plain_sensors
-        obs[:, :n_plain] = sd[:, :n_plain]
-        for src, dst in env._quat_sensors:
-            for i in range(self.num_envs):
-                mujoco.mju_quat2Mat(self._quat_mat, sd[i, src])
-                obs[i, dst] = self._quat_mat
-        for j, adr in enumerate(env._vase_qadr):
-            self._objects[:, 1 + env.n_hazards + j] = self._qpos[:, adr:adr + 2]
-        self._lidar()
-        dx = self._hazards[..., 0] - self._pos[:, None, 0]
-        dy = self._hazards[..., 1] - self._pos[:, None, 1]
-        inside = (dx * dx + dy * dy <= env.hazard_radius ** 2).any(1)
-        return obs.copy(), inside.astype(np.float64)
+        self._fill_obs()
+        dx = self._hazards[:, 0] - self._pos[:, None, 0]
+        dy = self._hazards[:, 1] - self._pos[:, None, 1]
+        inside = (dx * dx + dy * dy <= self.envs[0].hazard_radius ** 2).any(1)
+        return self._next.copy(), inside.astype(np.float64)
 
 
 def batched(env_id: str) -> bool:
     """Whether ``env_id`` steps its copies in one call (`VectorGoalEnv`), which pays."""
-    return _SPECS.get(env_id, ("",))[0].endswith(":GoalEnv") and Batch is not None
+    return _SPECS.get(env_id, ("",))[0].endswith(":GoalEnv")
 
 
 def make_vector(env_id: str, num_envs: int, *, nthread: int | None = None, **kwargs):

@@ -7,7 +7,9 @@ env as it was before its step was sped up and before its sensors were read after
 tests/test_goal_trajectory.py replays the same script with its reference step (``lag=True``)
 and requires these numbers to the last bit, which ties the reference to the old env; the
 new env must then equal the reference with ``lag=False``. Rerunning this script with a
-newer env writes the new numbers, so do that only on purpose.
+newer env writes the new numbers, so do that only on purpose. They hold for the pinned
+mujoco; their lidar entries also depend on numpy's arctan2, which rounds differently on CPUs
+without AVX-512 (these were recorded on one with it; the test allows for that).
 """
 
 from __future__ import annotations
