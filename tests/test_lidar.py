@@ -81,3 +81,37 @@ def test_groups_are_separate_and_empty_groups_read_zero():
     assert out.shape == (3, 16)
     assert out[0, 0] > 0 and not out[1].any()
     assert out[2, 8] > 0 and out[2, 4] > 0 and out[2, 0] == 0
+
+
+def plain_lidar(objects_xy, robot_pos, robot_xmat, group_sizes, n_bins=16, max_dist=3.0):
+    """The rule of docs/goal1.md ("Pseudo-lidar") as a plain loop, one object at a time:
+    the object in the robot's frame, the bin of its angle, a strength falling linearly
+    from 1 at the robot to 0 at ``max_dist``, leaking into the next bin by how far into
+    its bin the object sits (``alias``) and into the previous one by the rest."""
+    out = np.zeros((len(group_sizes), n_bins))
+    group = np.repeat(np.arange(len(group_sizes)), group_sizes)
+    for g, (x, y) in zip(group, np.asarray(objects_xy, float), strict=True):
+        ego = (np.array([x, y, 0.0]) - robot_pos) @ robot_xmat    # world -> robot frame
+        dist = math.hypot(ego[0], ego[1])
+        angle = (math.atan2(ego[1], ego[0]) * n_bins / (2 * math.pi)) % n_bins
+        b = int(angle)
+        alias = angle - b
+        strength = max(max_dist - dist, 0.0) / max_dist
+        for where, value in ((b, strength), (b + 1, alias * strength),
+                             (b - 1, (1 - alias) * strength)):
+            out[g, where % n_bins] = max(out[g, where % n_bins], value)
+    return out
+
+
+def test_the_vectorised_lidar_reads_as_the_plain_rule_on_random_scenes():
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        sizes = tuple(int(k) for k in rng.integers(0, 9, 3))
+        objects = rng.uniform(-4, 4, (sum(sizes), 2))
+        pos = np.r_[rng.uniform(-2, 2, 2), rng.uniform(0, 0.3)]
+        yaw, tilt = rng.uniform(-np.pi, np.pi), rng.uniform(-0.2, 0.2)
+        c, s, ct, st = math.cos(yaw), math.sin(yaw), math.cos(tilt), math.sin(tilt)
+        R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ np.array(
+            [[1, 0, 0], [0, ct, -st], [0, st, ct]])
+        np.testing.assert_allclose(pseudo_lidar(objects, pos, R, sizes),
+                                   plain_lidar(objects, pos, R, sizes), atol=1e-12)
