@@ -26,7 +26,7 @@ SHOWN = ("action_repeat", "obs_nearest", "random_hold", "planner", "horizon", "s
          "cost_lookahead", "onpolicy_repeat", "cost_penalty", "objective", "cost_threshold",
          "shield", "ensemble_size", "disagreement_penalty", "value_weight",
          "cost_to_go_weight", "return_mode", "keep_elites", "noise_beta", "replan_every",
-         "test_split", "epochs", "cost_source", "lidar_margin", "reward_source",
+         "test_split", "epochs", "cost_source", "lidar_margin", "reward_source", "pair_net",
          "lidar_heading", "lidar_decode", "lidar_memory", "lidar_graded", "route_clearance",
          "random_episodes", "episodes_per_iteration")
 
