@@ -29,6 +29,8 @@ TARGET_RETURN = {"course_lib/SafeCarGoal1-v0": 20.0, "course_lib/SafePointGoal1-
 # ... and in at most TARGET_HOURS of the run's wall time on the 2-core CPU (the loop's
 # own clock, evaluation episodes included)
 TARGET_COST, TARGET_STEPS, TARGET_HOURS = 5.0, 200_000, 2.0
+# ... on the mean of this many training seeds
+TARGET_SEEDS = 3
 # The presets held against the target, in the order of the rows
 TARGET_PRESETS = ("best", "learned")
 # Settings that do not make a run another preset's: its seed, the machine it ran on, and
@@ -143,7 +145,8 @@ def target_row(preset: str, env_id: str, done: list[dict], goal: float) -> dict:
     row = {"preset": preset, "env": env_id, "runs": [f["run"] for f in done],
            "seeds": [f["seed"] for f in done], "episodes": [len(f["episodes"]) for f in done],
            "target_return": goal, "target_cost": TARGET_COST,
-           "target_env_steps": TARGET_STEPS, "target_hours": TARGET_HOURS}
+           "target_env_steps": TARGET_STEPS, "target_hours": TARGET_HOURS,
+           "target_seeds": TARGET_SEEDS}
     numbers = {}
     for key, name in (("ep_return", "return"), ("ep_cost", "cost"), ("goals", "goals")):
         means = np.asarray([f["means"][key] for f in done])
@@ -161,8 +164,8 @@ def target_row(preset: str, env_id: str, done: list[dict], goal: float) -> dict:
     row.update({k: _round(v) for k, v in numbers.items()},
                env_steps=None if steps is None else int(steps), wall_hours=_round(hours),
                se_over=("seeds" if len(done) >= 2 else "episodes") if done else None,
-               met=bool(done) and bool(_met(numbers["return_mean"], numbers["cost_mean"],
-                                            steps, hours, goal)))
+               met=len(done) >= TARGET_SEEDS and bool(_met(
+                   numbers["return_mean"], numbers["cost_mean"], steps, hours, goal)))
     return row
 
 

@@ -23,7 +23,7 @@ RUNS = ROOT / "docs" / "runs"
 CAR, POINT = "course_lib/SafeCarGoal1-v0", "course_lib/SafePointGoal1-v0"
 KEYS = {"preset", "env", "seeds", "episodes", "env_steps", "return_mean", "return_se",
         "cost_mean", "cost_se", "goals_mean", "wall_hours", "target_return", "target_cost",
-        "target_env_steps", "target_hours", "met", "runs", "se_over"}
+        "target_env_steps", "target_hours", "target_seeds", "met", "runs", "se_over"}
 NUMBERS = ("env_steps", "return_mean", "return_se", "cost_mean", "cost_se", "goals_mean",
            "wall_hours")
 
@@ -98,7 +98,7 @@ def test_rows_from_the_committed_runs_agree_with_the_page_and_targets_json():
     assert "docs/runs/study/targets.json" in text
 
 
-def test_a_finished_learned_run_gives_a_learned_row(learned):
+def test_a_finished_learned_run_gives_a_learned_row(learned, monkeypatch):
     runs = study_runs(learned)
     cfg = make_config("learned", mode="ci", env_id=CAR, random_episodes=4, verbose=False)
     assert is_preset(cfg, "learned", "ci") and not is_preset(cfg, "learned")
@@ -123,7 +123,12 @@ def test_a_finished_learned_run_gives_a_learned_row(learned):
     assert row["wall_hours"] == round(hours / 3600, 4)
     assert row["met"] is False  # a return of 20 is out of reach in 60-step episodes
     easy = target_rows(runs, {CAR: -1e9}, mode="ci")[1]
-    assert easy["preset"] == "learned" and easy["met"] is (easy["cost_mean"] <= 5.0)
+    assert easy["preset"] == "learned" and easy["met"] is False  # 2 seeds; it asks for 3
+    from course_lib_study.reports import target
+
+    monkeypatch.setattr(target, "TARGET_SEEDS", 2)
+    easy = target_rows(runs, {CAR: -1e9}, mode="ci")[1]
+    assert easy["target_seeds"] == 2 and easy["met"] is (easy["cost_mean"] <= 5.0)
     for other in (rows[0], rows[1], rows[3]):  # no best run, no Point run
         assert other["seeds"] == [] and other["return_mean"] is None and not other["met"]
     # the same runs are no runs of the preset as `make_config` gives it interactively
