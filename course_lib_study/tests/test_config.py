@@ -52,11 +52,17 @@ def test_the_committed_runs_are_found():
 def test_every_committed_run_loads_with_the_study_config(path):
     data = json.loads(path.read_text())
     config = StudyConfig.from_dict(data)
-    # the flat form migrates: every setting it holds is the loaded config's
+    # the flat form migrates and the nested one reads back: every setting it holds is the
+    # loaded config's
     for name, value in data.items():
         if name == "model_extra":
             for key, extra in value.items():
                 assert _plain(getattr(config.model, key)) == extra, (name, key)
+        elif name == "kind":  # the nested form names the package whose config it is
+            assert value == "course_lib_study", value
+        elif name in ("loop", "model", "plan", "study") and isinstance(value, dict):
+            for key, setting in value.items():
+                assert _plain(getattr(getattr(config, name), key)) == setting, (name, key)
         else:
             assert _plain(config.get(name)) == value, name
     assert StudyConfig.from_dict(json.loads(config.to_json())) == config
