@@ -42,7 +42,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from course_lib.models.network import DynamicsNet
+from course_lib.models.network import DynamicsNet, init_parameters
 from course_lib.models.scaler import Standardizer
 from course_lib_study.model import StudyModel
 
@@ -141,11 +141,13 @@ class SetNet(nn.Module):
         self.g = nn.Sequential(nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
                                nn.Linear(hidden, 1))
         for layer in (self.entry, self.move, self.f[1], self.g[1], self.g[3]):
-            bound = 1.0 / math.sqrt(layer.in_features)
-            with torch.no_grad():
-                layer.weight.uniform_(-bound, bound, generator=generator)
-                if layer.bias is not None:
-                    layer.bias.uniform_(-bound, bound, generator=generator)
+            if layer.bias is None:  # the move's part: the first layer's bias is the entry's
+                with torch.no_grad():
+                    bound = 1.0 / math.sqrt(layer.in_features)
+                    layer.weight.uniform_(-bound, bound, generator=generator)
+            else:  # PyTorch's own rule, drawn from the seed alone
+                init_parameters(layer.weight, layer.bias, "default", fan_in=layer.in_features,
+                                fan_out=layer.out_features, std=0.0, generator=generator)
         self.reading_scaler, self.disp_scaler = Standardizer(1), Standardizer(2)
 
     def fit_scale(self, reading: np.ndarray, disp: np.ndarray) -> None:
