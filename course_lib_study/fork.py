@@ -128,7 +128,8 @@ def fork(source, out, iteration: int | None = None, *, refit: bool = False,
                 atomic_write_json(folder.path / "curves" / f"value_{iteration:03d}.json",
                                   scores)
     changed = [k for k in PAIR_SETTINGS if new.get(k) != config.get(k)]
-    if new.study.uses_pairs and (changed or not config.study.uses_pairs):
+    # (a refit's fit has fitted them already, through the config's after_fit)
+    if new.study.uses_pairs and not refit and (changed or not config.study.uses_pairs):
         from course_lib_study.pairs import fit_into as fit_pairs
 
         model = new.load_model(folder.checkpoint_path(iteration))
