@@ -93,6 +93,16 @@ def test_resume_rebuilds_a_damaged_progress_csv_from_the_episodes_and_says_so(ru
         [(r["phase"], r["ep_return"]) for r in good]
 
 
+def test_a_run_with_no_rows_yet_has_the_header_its_rows_will_have(run):
+    """A sweep killed just after a trial began leaves the header alone; the resumed run's
+    progress.csv must begin with that same line."""
+    from course_lib.mpc.runfolder import RunFolder
+
+    header = (run / "progress.csv").read_text().splitlines()[0]
+    RunFolder(run).write_progress([])
+    assert (run / "progress.csv").read_text().splitlines() == [header]
+
+
 @pytest.mark.parametrize("name", ["progress.csv", "config.json"])
 def test_bytes_that_are_not_utf8_are_named(run, capsys, name):
     (run / name).write_bytes(os.urandom(16) + b"\xff\xfe")

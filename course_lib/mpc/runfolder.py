@@ -270,9 +270,11 @@ class RunFolder:
         return sorted(int(p.name[5:]) for p in root.glob("iter_*") if p.name[5:].isdigit())
 
     def write_progress(self, rows: list[dict]) -> None:
-        """Rewrite progress.csv from the rows (atomically; a few KB even for long runs)."""
+        """Rewrite progress.csv from the rows (atomically; a few KB even for long runs). A
+        loop's rows all carry EXTRAS, so the header of no rows yet has them too: the file's
+        first lines stay the same as rows come."""
         buf = io.StringIO()
-        extras = [k for k in EXTRAS if any(k in r for r in rows)]
+        extras = [k for k in EXTRAS if not rows or any(k in r for r in rows)]
         more = sorted({k for r in rows for k in r} - set(COLUMNS) - set(EXTRAS))
         writer = csv.DictWriter(buf, fieldnames=COLUMNS + extras + more, lineterminator="\n")
         writer.writeheader()
