@@ -256,6 +256,20 @@ def test_the_set_net_scores_a_plan_in_chunks_as_it_scores_a_batch():
     assert torch.allclose(chunked, batched, atol=1e-6)
 
 
+def test_the_plain_net_scores_a_plan_in_chunks_as_it_scores_a_batch():
+    from course_lib_study.pairs import FlatNet
+
+    net = FlatNet(16, (32, 32), torch.Generator().manual_seed(0)).eval()
+    net.fit_scale(np.random.default_rng(0).random((50, 16)),
+                  np.random.default_rng(1).normal(size=(50, 2)))
+    start, disp = torch.rand(16), torch.randn(1, 700, 3, 2)  # 2100 rows: 5 chunks
+    with torch.no_grad():
+        chunked = net(start, disp)
+    batched = net(start, disp).detach()
+    assert chunked.shape == (1, 700, 3)
+    assert torch.allclose(chunked, batched, atol=1e-6)
+
+
 def test_pair_net_settings_are_checked():
     with pytest.raises(ValueError, match="pair_set_width: got 0"):
         make_config("learned", env_id=CAR, pair_set_width=0)
