@@ -359,7 +359,10 @@ ENV_REFINEMENTS: dict[str, dict[str, dict]] = {
                                          "route_clearance": 0.1, "iterations": 1},
         "course_lib/SafePointGoal0-v0": {"horizon": 15},
     },
-    "learned": {"course_lib/SafePointGoal1-v0": {"horizon": 15}},  # the Point turns slowly
+    # The Point turns slowly (H = 15), so its plans cost 1.5 times the Car's: its run uses
+    # both cores of the 2-core budget (1.3-1.6 times one core's speed), one run at a time
+    # (a sweep gives each trial as many CPUs as its torch threads).
+    "learned": {"course_lib/SafePointGoal1-v0": {"horizon": 15, "threads": 2}},
 }
 
 

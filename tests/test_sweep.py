@@ -219,6 +219,17 @@ def test_every_sweep_file_of_the_repository_reads(tmp_path):
     assert by_name["point_near_hold4_s0"].config.loop.iterations == 4
 
 
+def test_a_trial_holds_as_many_cpus_as_its_torch_threads(tmp_path):
+    """The learned preset's Point runs on two threads: its trials hold two CPUs (one at a
+    time on two cores), the Car's one, and none more than Ray has."""
+    from course_lib.sweep.runner import trial_cpus
+
+    sweep = load(ROOT / "sweeps" / "learned.toml", tmp_path / "learned")
+    held = {t.name: trial_cpus(sweep, t, 2.0) for t in sweep.trials}
+    assert held["learned_car_s1"] == 1.0 and held["learned_point_s1"] == 2.0, held
+    assert trial_cpus(sweep, next(t for t in sweep.trials if "point" in t.name), 1.0) == 1.0
+
+
 def _toml(data: dict) -> str:
     """A small TOML writer for the tests' specs (tables last)."""
     def value(v):

@@ -90,7 +90,7 @@ def run(sweep, address: str | None = None, cpus: int | None = None,
         sweep.out.mkdir(parents=True, exist_ok=True)
         write_plan(sweep)
         done = {t.name for t in sweep.trials if finished(sweep.out / t.name, target(t))}
-        trial_task = ray.remote(run_trial).options(num_cpus=sweep.cpus, max_retries=3)
+        trial_task, total = ray.remote(run_trial), ray.cluster_resources().get("CPU", 1.0)
         step_task = ray.remote(run_step).options(num_cpus=sweep.cpus, max_retries=3)
         refs, pending = {}, []
         for t in fork_order(sweep.trials):
@@ -98,8 +98,9 @@ def run(sweep, address: str | None = None, cpus: int | None = None,
                 refs[t.name] = {"name": t.name, "ok": True, "error": None}
                 continue
             deps = [refs[t.fork["from"]]] if t.fork else []
-            refs[t.name] = trial_task.remote(t, str(sweep.out), sweep.config_class,
-                                             sweep.forker, *deps)
+            task = trial_task.options(num_cpus=trial_cpus(sweep, t, total), max_retries=3)
+            refs[t.name] = task.remote(t, str(sweep.out), sweep.config_class, sweep.forker,
+                                       *deps)
             pending.append(refs[t.name])
         before = None
         for s in sweep.steps:  # in the file's order, one after another, like a script
@@ -124,6 +125,13 @@ def run(sweep, address: str | None = None, cpus: int | None = None,
     finally:
         if local:
             ray.shutdown()
+
+
+def trial_cpus(sweep, trial, total: float) -> float:
+    """The CPUs a trial holds: the sweep's, or more where its config plans on more torch
+    threads (two runs of two threads on two cores would each run at half speed), at most
+    the ``total`` Ray has (so that it runs at all)."""
+    return min(max(sweep.cpus, float(getattr(trial.config, "threads", 1) or 1)), total)
 
 
 def run_trial(trial, out: str, config_class, forker, *needs) -> dict:
