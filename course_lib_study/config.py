@@ -361,8 +361,11 @@ ENV_REFINEMENTS: dict[str, dict[str, dict]] = {
     },
     # The Point turns slowly (H = 15), so its plans cost 1.5 times the Car's: its run uses
     # both cores of the 2-core budget (1.3-1.6 times one core's speed), one run at a time
-    # (a sweep gives each trial as many CPUs as its torch threads).
-    "learned": {"course_lib/SafePointGoal1-v0": {"horizon": 15, "threads": 2}},
+    # (a sweep gives each trial as many CPUs as its torch threads). Its cost network
+    # weighs costly pairs 4 times: at weight 1 it foresaw a hazard only 1-3 decisions
+    # ahead, too late for the slow Point to turn away (docs/learned.md).
+    "learned": {"course_lib/SafePointGoal1-v0": {"horizon": 15, "threads": 2,
+                                                 "pair_pos_weight": 4.0}},
 }
 
 

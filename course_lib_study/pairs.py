@@ -327,17 +327,23 @@ class PairModel(StudyModel):
             self.pairs = PairCritic(**payload["pairs"])
 
 
-def fit_into(config, model, buffer, iteration: int, folder, env, log=None) -> dict:
-    """After a loop's fit: fit a fresh `PairCritic` on every episode so far into
-    ``model.pairs`` and keep its held-out scores (``curves/pairs_NNN.json``)."""
-    from course_lib.mpc.runfolder import atomic_write_json
-
+def fit_critic(config, data, env, iteration: int) -> tuple[PairCritic, dict]:
+    """A fresh `PairCritic` fitted on ``data`` (`Transitions`) as the loop fits it after
+    ``iteration``'s fit, and its held-out scores."""
     s, repeat = config.study, config.loop.action_repeat
     critic = PairCritic(env.obs_layout, env.dt * repeat, config.plan.horizon,
                         cost_scale=repeat, hidden_sizes=s.pair_hidden_sizes,
                         seed=config.seed * 1000 + iteration, pos_weight=s.pair_pos_weight,
                         net=s.pair_net, set_width=s.pair_set_width)
-    scores = critic.fit(buffer.arrays(), epochs=s.pair_epochs)
+    return critic, critic.fit(data, epochs=s.pair_epochs)
+
+
+def fit_into(config, model, buffer, iteration: int, folder, env, log=None) -> dict:
+    """After a loop's fit: fit a fresh `PairCritic` on every episode so far into
+    ``model.pairs`` and keep its held-out scores (``curves/pairs_NNN.json``)."""
+    from course_lib.mpc.runfolder import atomic_write_json
+
+    critic, scores = fit_critic(config, buffer.arrays(), env, iteration)
     model.pairs = critic.to(model.device)
     atomic_write_json(folder.path / "curves" / f"pairs_{iteration:03d}.json", scores)
     if log is not None:

@@ -4,7 +4,9 @@ The model is fixed (a run folder's checkpoint); only the planner, its objective 
 shield change, so the differences are the planner's alone. Appends one JSON line per
 condition to ``--out`` (resumable: conditions already there are skipped). A condition
 with ``value_weight`` or ``cost_to_go_weight`` on a model saved without a value fits one
-first, on the run's MPC episodes up to ``--iteration`` (as the loop would have).
+first, on the run's MPC episodes up to ``--iteration`` (as the loop would have); one that
+changes a pair network's setting (``pair_pos_weight``, ...) refits the pair networks on
+every episode up to ``--iteration``, as that iteration's fit would have.
 The lever table's episode seeds are its own; with ``--episode-seeds eval`` they are the
 run's own evaluation episodes, which an unchanged setting repeats exactly (a test), so
 a changed one is measured on the episodes a run with it would have played. The lever
@@ -27,6 +29,8 @@ import torch
 
 from course_lib.mpc.agent import run_episode
 from course_lib.mpc.loop import episode_seed, folder_buffer
+from course_lib_study.fork import PAIR_SETTINGS
+from course_lib_study.pairs import fit_critic
 from course_lib_study.scripts.shared import (
     append_line,
     lever_seed,
@@ -58,7 +62,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(args.threads)
     folder, base = open_run(args.run)
     model, iteration = load_model(folder, base, args.iteration)
-    saved_value = getattr(model, "value", None)
+    saved_value, saved_pairs = getattr(model, "value", None), getattr(model, "pairs", None)
     out = Path(args.out)
     done = set()
     if out.exists():
@@ -84,6 +88,12 @@ def main(argv=None) -> int:
                                             features=value_features(cfg))
             print("value fit:", scores, flush=True)
         env = cfg.make_env()
+        model.pairs = saved_pairs
+        if cfg.study.uses_pairs and (saved_pairs is None or set(changes) & set(PAIR_SETTINGS)):
+            data = folder_buffer(folder, model.state_dim, model.action_dim,
+                                 through=iteration).arrays()
+            model.pairs, scores = fit_critic(cfg, data, env, iteration)
+            print("pair fit:", scores, flush=True)
         agent = cfg.make_agent(model, env)  # behind the shield where cfg.study.shield says
         eps = []
         for i in range(args.episodes):

@@ -290,3 +290,55 @@ def test_a_fork_that_changes_the_pair_nets_refits_them(learned_run, tmp_path):
     assert config.load_model(RunFolder.open(result.folder).checkpoint_path(1)).pairs.net == \
         config.study.pair_net                                   # the source is untouched
     assert json.loads((out / "curves" / "pairs_001.json").read_text())["n_train"] > 0
+
+
+def test_the_foresight_script_refits_as_the_loop_did_and_scores_by_k(learned_run, tmp_path):
+    from course_lib_study.scripts import study_pair_foresight
+
+    config, result = learned_run
+    out = tmp_path / "foresight.jsonl"
+    weight = config.study.pair_pos_weight
+    assert study_pair_foresight.main([str(result.folder), "--iteration", "1", "--out",
+                                      str(out), "--set", "", "--set",
+                                      f"pair_pos_weight={weight}",
+                                      "--set", "pair_pos_weight=50"]) == 0
+    saved, again, heavier = [json.loads(line) for line in out.read_text().splitlines()]
+    assert sorted(map(int, saved["by_k"])) == list(range(1, config.plan.horizon + 1))
+    assert again["set"] == {"pair_pos_weight": weight} and again["by_k"] == saved["by_k"]
+
+    assert heavier["set"] == {"pair_pos_weight": 50}
+    # the shares are the network's: one that flags everything flags every safe pair
+    from course_lib.mpc.loop import folder_buffer
+    from course_lib.mpc.runfolder import RunFolder
+
+    model = config.load_model(RunFolder.open(result.folder).checkpoint_path(1))
+    data = folder_buffer(RunFolder.open(result.folder), model.state_dim, model.action_dim,
+                         through=2).arrays(iterations=2)
+    # the refit is the loop's own fit: the same networks, to the last bit
+    from course_lib_study.pairs import fit_critic
+
+    refit, _ = fit_critic(config, folder_buffer(RunFolder.open(result.folder), model.state_dim,
+                                                model.action_dim, through=1).arrays(),
+                          config.make_env(), 1)
+    for (name, a), b in zip(model.pairs.state_dict().items(), refit.state_dict().values(),
+                            strict=True):
+        assert torch.equal(a, b), name
+    with torch.no_grad():
+        model.pairs.nets["cost"].g[3].bias += 100.0
+    assert all(v["false"] == 1.0 for v in study_pair_foresight.foresight(
+        model.pairs, data).values())
+
+
+def test_the_probe_refits_the_pair_networks_for_a_pair_setting(learned_run, tmp_path, capsys):
+    from course_lib_study.scripts import planner_probe
+
+    config, result = learned_run
+    out = tmp_path / "probe.jsonl"
+    assert planner_probe.main([str(result.folder), "--iteration", "1", "--episodes", "1",
+                               "--out", str(out), "--set", "", "--set",
+                               "pair_pos_weight=50"]) == 0
+    text = capsys.readouterr().out
+    assert text.count("pair fit:") == 1  # the saved setting plays the saved networks
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert [r["set"] for r in rows] == [{}, {"pair_pos_weight": 50}]
+
