@@ -6,6 +6,7 @@
 - `model_probe`: a cost-model variant fitted on a run's data, then planned with;
 - `study_cost_models`: which cost model sees the hazards the planner drives into;
 - `study_foresight`: how far ahead a model sees a hazard coming;
+- `study_pair_foresight`: how far ahead the learned preset's pair cost network does;
 - `study_stalls`: where the return goes (episodes stalled at a hazard's edge);
 - `study_plans`: the planner's plans played open loop against the closed loop;
 - `study_entries`: why a planner with the lidar's cost still enters hazards;
@@ -19,5 +20,5 @@ and call these scripts as their steps; the page quotes them at its end.
 """
 
 SCRIPTS = ("lr_sweep", "model_probe", "planner_probe", "study_cost_models", "study_decode",
-           "study_entries", "study_foresight", "study_memory", "study_plans",
-           "study_stall_replay", "study_stalls")
+           "study_entries", "study_foresight", "study_memory", "study_pair_foresight",
+           "study_plans", "study_stall_replay", "study_stalls")
