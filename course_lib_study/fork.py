@@ -36,6 +36,13 @@ PAIR_SETTINGS = ("pair_net", "pair_set_width", "pair_hidden_sizes", "pair_epochs
                  "pair_pos_weight")
 
 
+def refits_pairs(new: StudyConfig, old: StudyConfig) -> bool:
+    """Whether ``new`` plans with pair networks that ``old``'s cannot stand in for: it
+    uses pairs where ``old`` did not, or a setting of `PAIR_SETTINGS` differs."""
+    return new.study.uses_pairs and (not old.study.uses_pairs or any(
+        new.get(k) != old.get(k) for k in PAIR_SETTINGS))
+
+
 def fork(source, out, iteration: int | None = None, *, refit: bool = False,
          config_class: type = StudyConfig, **overrides) -> Path:
     """A new run folder ``out`` that continues ``source`` from the end of ``iteration``
@@ -127,9 +134,8 @@ def fork(source, out, iteration: int | None = None, *, refit: bool = False,
                 model.save(folder.checkpoint_path(iteration))
                 atomic_write_json(folder.path / "curves" / f"value_{iteration:03d}.json",
                                   scores)
-    changed = [k for k in PAIR_SETTINGS if new.get(k) != config.get(k)]
     # (a refit's fit has fitted them already, through the config's after_fit)
-    if new.study.uses_pairs and not refit and (changed or not config.study.uses_pairs):
+    if not refit and refits_pairs(new, config):
         from course_lib_study.pairs import fit_into as fit_pairs
 
         model = new.load_model(folder.checkpoint_path(iteration))

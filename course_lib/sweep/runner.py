@@ -131,7 +131,7 @@ def trial_cpus(sweep, trial, total: float) -> float:
     """The CPUs a trial holds: the sweep's, or more where its config plans on more torch
     threads (two runs of two threads on two cores would each run at half speed), at most
     the ``total`` Ray has (so that it runs at all)."""
-    return min(max(sweep.cpus, float(getattr(trial.config, "threads", 1) or 1)), total)
+    return min(max(sweep.cpus, float(trial.config.threads or 1)), total)
 
 
 def run_trial(trial, out: str, config_class, forker, *needs) -> dict:

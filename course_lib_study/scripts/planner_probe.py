@@ -29,7 +29,7 @@ import torch
 
 from course_lib.mpc.agent import run_episode
 from course_lib.mpc.loop import episode_seed, folder_buffer
-from course_lib_study.fork import PAIR_SETTINGS
+from course_lib_study.fork import refits_pairs
 from course_lib_study.pairs import fit_critic
 from course_lib_study.scripts.shared import (
     append_line,
@@ -89,7 +89,7 @@ def main(argv=None) -> int:
             print("value fit:", scores, flush=True)
         env = cfg.make_env()
         model.pairs = saved_pairs
-        if cfg.study.uses_pairs and (saved_pairs is None or set(changes) & set(PAIR_SETTINGS)):
+        if refits_pairs(cfg, base) or (cfg.study.uses_pairs and saved_pairs is None):
             data = folder_buffer(folder, model.state_dim, model.action_dim,
                                  through=iteration).arrays()
             model.pairs, scores = fit_critic(cfg, data, env, iteration)

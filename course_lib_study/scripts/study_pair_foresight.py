@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from course_lib.mpc.loop import folder_buffer
-from course_lib_study.pairs import PARTS, fit_critic, make_pairs
+from course_lib_study.pairs import fit_critic, make_pairs
 from course_lib_study.scripts.shared import append_line, load_model, open_run, parse_settings
 
 
@@ -28,7 +28,7 @@ def foresight(critic, data) -> dict[int, dict]:
     counts, for the pairs of ``data`` (`Transitions`)."""
     layout = {k: slice(*v) for k, v in critic.layout.items()}
     pairs = make_pairs(data, layout, critic.dt, critic.span)
-    lidar = torch.from_numpy(np.asarray(data.states[:, layout[PARTS["cost"]]],
+    lidar = torch.from_numpy(np.asarray(data.states[:, critic.lidar["cost"]],
                                         np.float32)[pairs["rows"]])
     with torch.no_grad():
         p = torch.sigmoid(critic.nets["cost"](lidar, torch.from_numpy(
